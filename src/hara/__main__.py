@@ -1,0 +1,7 @@
+"""`python -m hara` runs the `hara` command."""
+
+import sys
+
+from hara.cli import main
+
+sys.exit(main())

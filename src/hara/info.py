@@ -1,0 +1,139 @@
+"""What `hara info` reports about a recording: duration, tracking quality and label statistics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hara.labels import Segments
+from hara.recording import Recording
+
+
+@dataclass(frozen=True)
+class LabelStatistics:
+    """One row of thesis Table 3.2.
+
+    Attributes
+    ----------
+    segments : int
+        Number of segments with this label.
+    segment_fraction : float
+        Share of all segments, 0..1.
+    time_fraction : float
+        Share of the labeled time, 0..1.
+    mean_duration_s : float
+        Mean segment duration, seconds (0 when there is none).
+    """
+
+    segments: int
+    segment_fraction: float
+    time_fraction: float
+    mean_duration_s: float
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """A summary of one recording (the content of ``hara info --json``)."""
+
+    duration_s: float
+    frames: int
+    frame_rate_hz: float
+    objects: dict[str, float]
+    joints: dict[str, float]
+    gaze_samples: int
+    gaze_valid_fraction: float
+    labels: dict[str, LabelStatistics]
+    source: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "duration_s": self.duration_s,
+            "frames": self.frames,
+            "frame_rate_hz": self.frame_rate_hz,
+            "source": self.source,
+            "objects": {name: {"tracked_fraction": value} for name, value in self.objects.items()},
+            "joints": {name: {"tracked_fraction": value} for name, value in self.joints.items()},
+            "gaze_samples": self.gaze_samples,
+            "gaze_valid_fraction": self.gaze_valid_fraction,
+            "labels": {
+                name: {
+                    "segments": row.segments,
+                    "segment_fraction": row.segment_fraction,
+                    "time_fraction": row.time_fraction,
+                    "mean_duration_s": row.mean_duration_s,
+                }
+                for name, row in self.labels.items()
+            },
+        }
+
+
+def label_statistics(segments: Segments) -> dict[str, LabelStatistics]:
+    """Per label of the vocabulary: segment count and share, time share, mean duration."""
+    durations = segments.durations_s
+    total_time = float(durations.sum())
+    total_segments = len(segments)
+    table = {}
+    for label_id, name in enumerate(segments.vocabulary.names):
+        mine = segments.label_ids == label_id
+        count = int(mine.sum())
+        table[name] = LabelStatistics(
+            segments=count,
+            segment_fraction=count / total_segments if total_segments else 0.0,
+            time_fraction=float(durations[mine].sum()) / total_time if total_time > 0 else 0.0,
+            mean_duration_s=float(durations[mine].mean()) if count else 0.0,
+        )
+    return table
+
+
+def recording_info(recording: Recording) -> RecordingInfo:
+    """Summarize a recording for ``hara info``."""
+    objects = recording.object_tracked_fraction()
+    joints = recording.joint_tracked_fraction()
+    aligned = recording.aligned_gaze
+    gaze_valid = float(aligned.valid.mean()) if len(recording) else 0.0
+    labels = label_statistics(recording.labels) if recording.labels is not None else {}
+    return RecordingInfo(
+        duration_s=recording.duration_s,
+        frames=len(recording),
+        frame_rate_hz=recording.frame_rate_hz if len(recording) > 1 else 0.0,
+        objects={name: float(v) for name, v in zip(recording.scene.object_names, objects, strict=True)},
+        joints={name: float(v) for name, v in zip(recording.scene.skeleton.joints, joints, strict=True)},
+        gaze_samples=len(recording.gaze),
+        gaze_valid_fraction=gaze_valid,
+        labels=labels,
+        source=recording.source,
+    )
+
+
+def format_info(info: RecordingInfo, *, title: str) -> str:
+    """The summary as aligned text tables for a terminal."""
+    lines = [
+        title,
+        f"  source          {info.source}",
+        f"  duration        {info.duration_s:.1f} s ({info.duration_s / 60:.1f} min)",
+        f"  frames          {info.frames} at {info.frame_rate_hz:.1f} Hz",
+        f"  gaze            {info.gaze_samples} samples, {100 * info.gaze_valid_fraction:.1f} % of frames valid",
+        "",
+        "  tracked fraction of frames",
+    ]
+    width = max([len(n) for n in (*info.objects, *info.joints)] + [6])
+    for name, value in info.objects.items():
+        lines.append(f"    {name:<{width}}  {100 * value:6.1f} %")
+    if info.joints:
+        worst = min(info.joints.items(), key=lambda item: item[1])
+        lines.append(
+            f"    {'joints':<{width}}  {100 * float(np.mean(list(info.joints.values()))):6.1f} % on average "
+            f"(lowest: {worst[0]} {100 * worst[1]:.1f} %)"
+        )
+    if info.labels:
+        lines += ["", f"  {'label':<12}{'segments':>10}{'% segments':>12}{'% time':>9}{'mean s':>9}"]
+        for name, row in info.labels.items():
+            lines.append(
+                f"  {name:<12}{row.segments:>10}{100 * row.segment_fraction:>11.1f}%"
+                f"{100 * row.time_fraction:>8.1f}%{row.mean_duration_s:>9.2f}"
+            )
+    else:
+        lines += ["", "  no labels"]
+    return "\n".join(lines)

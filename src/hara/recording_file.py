@@ -1,0 +1,422 @@
+"""The HDF5 recording file, format version 1 (documented in ``docs/file-format.md``).
+
+One file per session. Raw streams keep their own clocks; gaze is aligned to motion-capture
+frames when loading. :class:`RecordingWriter` appends in chunks in SWMR mode and flushes at
+least once a second, so a crashed writer loses at most the last second; :func:`read_recording`
+opens what such a writer left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import h5py
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from hara import __version__
+from hara.errors import HaraInputError
+from hara.labels import LabelVocabulary, Segments
+from hara.recording import GazeStream, Recording
+from hara.scene import Scene, scene_from_yaml
+
+FORMAT_NAME = "hara-recording"
+FORMAT_VERSION = 1
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+# Stored as float32 (0.5 µm at 5 m, half the size of float64); times stay float64.
+_POSE_DTYPE = np.float32
+_REQUIRED_DATASETS = (
+    "mocap/times_s",
+    "mocap/object_poses",
+    "mocap/joint_poses",
+    "gaze/times_s",
+    "gaze/origins",
+    "gaze/far_points",
+    "gaze/confidence",
+)
+
+
+def _check_new_path(path: Path, force: bool) -> None:
+    if path.exists() and not force:
+        raise HaraInputError(f"{path}: already exists; pass --force to overwrite it.")
+    if not path.parent.is_dir():
+        raise HaraInputError(f"{path}: the folder {path.parent} does not exist.")
+
+
+class RecordingWriter:
+    """Append frames and gaze samples to a new recording file as they arrive.
+
+    The file is in SWMR mode from the start, so readers may follow it live and a crash
+    leaves a readable file. Buffered data is flushed when it spans ``flush_interval_s`` of
+    recording time or when that much wall-clock time has passed since the last flush.
+
+    Parameters
+    ----------
+    path : path
+        The new file.
+    scene : Scene
+    source : str
+        "natnet", "simulator", "import", ...
+    start_time_unix : float, optional
+        Wall-clock time of t = 0; now when omitted.
+    metadata : Mapping of str to str, optional
+    vocabulary : LabelVocabulary, optional
+        The label vocabulary of the session (the thesis's labels by default).
+    force : bool
+        Overwrite an existing file.
+    flush_interval_s : float
+        Longest time data stays in memory, seconds.
+
+    Raises
+    ------
+    HaraInputError
+        When the file exists and ``force`` is False, or its folder is missing.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        scene: Scene,
+        *,
+        source: str,
+        start_time_unix: float | None = None,
+        metadata: Mapping[str, str] | None = None,
+        vocabulary: LabelVocabulary | None = None,
+        force: bool = False,
+        flush_interval_s: float = 1.0,
+    ) -> None:
+        self.path = Path(path)
+        _check_new_path(self.path, force)
+        self.scene = scene
+        self.vocabulary = vocabulary or LabelVocabulary()
+        self.flush_interval_s = flush_interval_s
+        self.frames_written = 0
+        self.gaze_written = 0
+        self._frames: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
+        self._gaze: list[tuple[NDArray[np.float64], ...]] = []
+        self._last_flush_wall = time.monotonic()
+        self._file: h5py.File | None = h5py.File(self.path, "w", libver="latest")
+        self._create_layout(source, start_time_unix, metadata or {})
+        self._file.swmr_mode = True
+
+    def _create_layout(self, source: str, start_time_unix: float | None, metadata: Mapping[str, str]) -> None:
+        assert self._file is not None
+        root = self._file
+        root.attrs["format"] = FORMAT_NAME
+        root.attrs["format_version"] = FORMAT_VERSION
+        root.attrs["source"] = source
+        root.attrs["start_time_unix"] = float(time.time() if start_time_unix is None else start_time_unix)
+        root.attrs["scene_yaml"] = self.scene.to_yaml()
+        root.attrs["created_by"] = f"hara {__version__}"
+        root.attrs["metadata_json"] = json.dumps(dict(metadata), sort_keys=True)
+        n_objects, n_joints = len(self.scene.objects), len(self.scene.skeleton.joints)
+        mocap = root.create_group("mocap")
+        mocap.attrs["object_names"] = json.dumps(list(self.scene.object_names))
+        mocap.attrs["body_ids"] = json.dumps(list(self.scene.body_ids))
+        mocap.attrs["joint_names"] = json.dumps(list(self.scene.skeleton.joints))
+        nan = float("nan")
+        pose_opts: dict[str, Any] = {"dtype": _POSE_DTYPE, "fillvalue": nan, "compression": "gzip",
+                                     "compression_opts": 1, "shuffle": True}
+        mocap.create_dataset("times_s", shape=(0,), maxshape=(None,), chunks=(1200,), dtype=np.float64,
+                             fillvalue=nan)
+        mocap.create_dataset("object_poses", shape=(0, n_objects, 7), maxshape=(None, n_objects, 7),
+                             chunks=(1200, n_objects, 7), **pose_opts)
+        mocap.create_dataset("joint_poses", shape=(0, n_joints, 7), maxshape=(None, n_joints, 7),
+                             chunks=(1200, n_joints, 7), **pose_opts)
+        gaze = root.create_group("gaze")
+        gaze.create_dataset("times_s", shape=(0,), maxshape=(None,), chunks=(2000,), dtype=np.float64,
+                            fillvalue=nan)
+        for name in ("origins", "far_points"):
+            gaze.create_dataset(name, shape=(0, 3), maxshape=(None, 3), chunks=(2000, 3), **pose_opts)
+        gaze.create_dataset("confidence", shape=(0,), maxshape=(None,), chunks=(2000,), dtype=_POSE_DTYPE,
+                            fillvalue=nan)
+        # Created now because SWMR allows no new datasets later; filled when the writer closes.
+        labels = root.create_group("labels")
+        labels.attrs["vocabulary"] = json.dumps(list(self.vocabulary.names))
+        labels.attrs["background"] = self.vocabulary.background
+        labels.create_dataset("boundaries_s", shape=(0,), maxshape=(None,), chunks=(256,), dtype=np.float64)
+        labels.create_dataset("label_ids", shape=(0,), maxshape=(None,), chunks=(256,), dtype=np.int32)
+
+    # ----------------------------------------------------------------------------------
+
+    def append_frames(
+        self, times_s: npt.ArrayLike, object_poses: npt.ArrayLike, joint_poses: npt.ArrayLike
+    ) -> None:
+        """Append motion-capture frames.
+
+        Parameters
+        ----------
+        times_s : array_like, shape (n,) or ()
+            Seconds from the session start, increasing.
+        object_poses : array_like, shape (n, N, 7) or (N, 7)
+        joint_poses : array_like, shape (n, J, 7) or (J, 7)
+        """
+        times = np.atleast_1d(np.asarray(times_s, dtype=np.float64))
+        n_objects, n_joints = len(self.scene.objects), len(self.scene.skeleton.joints)
+        objects = np.asarray(object_poses, dtype=np.float64).reshape(times.size, n_objects, 7)
+        joints = np.asarray(joint_poses, dtype=np.float64).reshape(times.size, n_joints, 7)
+        self._frames.append((times, objects, joints))
+        self._maybe_flush()
+
+    def append_gaze(
+        self,
+        times_s: npt.ArrayLike,
+        origins: npt.ArrayLike,
+        far_points: npt.ArrayLike,
+        confidence: npt.ArrayLike,
+    ) -> None:
+        """Append raw gaze samples with their own timestamps.
+
+        Parameters
+        ----------
+        times_s : array_like, shape (g,) or ()
+        origins, far_points : array_like, shape (g, 3) or (3,), world frame, metres
+        confidence : array_like, shape (g,) or ()
+        """
+        times = np.atleast_1d(np.asarray(times_s, dtype=np.float64))
+        self._gaze.append(
+            (
+                times,
+                np.asarray(origins, dtype=np.float64).reshape(times.size, 3),
+                np.asarray(far_points, dtype=np.float64).reshape(times.size, 3),
+                np.atleast_1d(np.asarray(confidence, dtype=np.float64)),
+            )
+        )
+        self._maybe_flush()
+
+    def _maybe_flush(self) -> None:
+        buffered_span = 0.0
+        if self._frames:
+            buffered_span = float(self._frames[-1][0][-1] - self._frames[0][0][0])
+        waited = time.monotonic() - self._last_flush_wall
+        if buffered_span >= self.flush_interval_s or waited >= self.flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write everything buffered to the file and flush it to disk."""
+        if self._file is None:
+            raise HaraInputError(f"{self.path}: the recording is already closed.")
+        if self._frames:
+            times = np.concatenate([f[0] for f in self._frames])
+            self._extend(
+                self._file["mocap"],
+                {
+                    "times_s": times,
+                    "object_poses": np.concatenate([f[1] for f in self._frames]),
+                    "joint_poses": np.concatenate([f[2] for f in self._frames]),
+                },
+            )
+            self.frames_written += times.size
+            self._frames.clear()
+        if self._gaze:
+            stacked = [np.concatenate([g[i] for g in self._gaze]) for i in range(4)]
+            self._extend(
+                self._file["gaze"],
+                dict(zip(("times_s", "origins", "far_points", "confidence"), stacked, strict=True)),
+            )
+            self.gaze_written += stacked[0].size
+            self._gaze.clear()
+        self._file.flush()
+        self._last_flush_wall = time.monotonic()
+
+    @staticmethod
+    def _extend(group: h5py.Group, columns: Mapping[str, NDArray[np.float64]]) -> None:
+        # Data first, times last: a crash in between leaves NaN times that the reader drops.
+        names = sorted(columns, key=lambda name: name == "times_s")
+        for name in names:
+            dataset = group[name]
+            old = dataset.shape[0]
+            dataset.resize(old + columns[name].shape[0], axis=0)
+            dataset[old:] = columns[name]
+            dataset.flush()
+
+    def close(self, labels: Segments | None = None) -> None:
+        """Flush, store the labels (if given) and close the file."""
+        if self._file is None:
+            return
+        self.flush()
+        if labels is not None:
+            if labels.vocabulary != self.vocabulary:
+                raise HaraInputError(
+                    f"{self.path}: the labels use the vocabulary {list(labels.vocabulary.names)}, "
+                    f"the recording {list(self.vocabulary.names)}."
+                )
+            group = self._file["labels"]
+            group["boundaries_s"].resize(labels.boundaries_s.size, axis=0)
+            group["boundaries_s"][:] = labels.boundaries_s
+            group["label_ids"].resize(labels.label_ids.size, axis=0)
+            group["label_ids"][:] = labels.label_ids
+        self._file.close()
+        self._file = None
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------
+# Whole files
+
+
+def write_recording(path: str | Path, recording: Recording, *, force: bool = False) -> None:
+    """Write a whole recording to a new file (through :class:`RecordingWriter`).
+
+    Raises
+    ------
+    HaraInputError
+        When the file exists and ``force`` is False.
+    """
+    vocabulary = recording.labels.vocabulary if recording.labels is not None else None
+    writer = RecordingWriter(
+        path,
+        recording.scene,
+        source=recording.source,
+        start_time_unix=recording.start_time_unix,
+        metadata=recording.metadata,
+        vocabulary=vocabulary,
+        force=force,
+        flush_interval_s=float("inf"),
+    )
+    try:
+        writer.append_frames(recording.times_s, recording.object_poses, recording.joint_poses)
+        gaze = recording.gaze
+        writer.append_gaze(gaze.times_s, gaze.origins, gaze.far_points, gaze.confidence)
+    finally:
+        writer.close(recording.labels)
+
+
+def write_labels(path: str | Path, labels: Segments) -> None:
+    """Replace the labels stored in an existing recording file."""
+    path = Path(path)
+    with _open(path, mode="r+") as root:
+        _check_layout(root, path)
+        if "labels" in root:
+            del root["labels"]
+        group = root.create_group("labels")
+        group.attrs["vocabulary"] = json.dumps(list(labels.vocabulary.names))
+        group.attrs["background"] = labels.vocabulary.background
+        group.create_dataset("boundaries_s", data=labels.boundaries_s, maxshape=(None,), chunks=(256,))
+        group.create_dataset("label_ids", data=labels.label_ids.astype(np.int32), maxshape=(None,), chunks=(256,))
+
+
+def _open(path: Path, *, mode: str = "r") -> h5py.File:
+    if not path.exists():
+        raise HaraInputError(f"{path}: no such file.")
+    if path.is_dir():
+        raise HaraInputError(f"{path}: is a folder, not a recording file.")
+    with path.open("rb") as handle:
+        signature = handle.read(8)
+    if signature != _HDF5_SIGNATURE:
+        raise HaraInputError(f"{path}: not an HDF5 file (a hara recording is HDF5).")
+    try:
+        return h5py.File(path, mode)
+    except OSError as first:
+        text = str(first).lower()
+        if "truncated" in text:
+            raise HaraInputError(f"{path}: the HDF5 file is truncated (cut off before its end).") from first
+        if mode == "r":
+            try:  # a file whose SWMR writer died still carries the "open for writing" flag
+                return h5py.File(path, "r", swmr=True)
+            except OSError:
+                pass
+        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({first}).") from first
+
+
+def _check_layout(root: h5py.File, path: Path) -> int:
+    name = root.attrs.get("format")
+    if isinstance(name, bytes):
+        name = name.decode()
+    if name != FORMAT_NAME:
+        raise HaraInputError(f"{path}: an HDF5 file, but not a hara recording (its 'format' attribute is missing).")
+    version = int(root.attrs.get("format_version", -1))
+    if version != FORMAT_VERSION:
+        raise HaraInputError(
+            f"{path}: recording format version {version} is not supported; this hara reads version {FORMAT_VERSION}."
+        )
+    for dataset in _REQUIRED_DATASETS:
+        if dataset not in root:
+            raise HaraInputError(f"{path}: not a complete hara recording; the dataset /{dataset} is missing.")
+    return version
+
+
+def _complete_rows(group: h5py.Group, names: tuple[str, ...]) -> dict[str, NDArray[Any]]:
+    """Rows that every dataset of the group holds, without the NaN-time rows of a crash."""
+    length = min(group[name].shape[0] for name in names)
+    columns = {name: group[name][:length] for name in names}
+    finite = np.isfinite(columns["times_s"])
+    if not finite.all():
+        last = int(np.flatnonzero(finite)[-1]) + 1 if finite.any() else 0
+        columns = {name: values[:last] for name, values in columns.items()}
+    return columns
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Read a recording file, including one a crashed writer left behind.
+
+    Raises
+    ------
+    HaraInputError
+        When the file is missing, not HDF5, truncated, of another layout or format version,
+        or its content is inconsistent.
+    """
+    path = Path(path)
+    with _open(path) as root:
+        _check_layout(root, path)
+        try:
+            scene = scene_from_yaml(_text(root.attrs["scene_yaml"]), source=f"{path} (scene)")
+            mocap = _complete_rows(root["mocap"], ("times_s", "object_poses", "joint_poses"))
+            gaze = _complete_rows(root["gaze"], ("times_s", "origins", "far_points", "confidence"))
+            labels = _read_labels(root, path)
+            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
+            source = _text(root.attrs.get("source", "unknown"))
+            start_time = float(root.attrs.get("start_time_unix", 0.0))
+        except (KeyError, OSError, ValueError) as exc:
+            if isinstance(exc, HaraInputError):
+                raise
+            raise HaraInputError(f"{path}: the recording is damaged ({exc}).") from exc
+    try:
+        return Recording(
+            scene=scene,
+            times_s=mocap["times_s"],
+            object_poses=mocap["object_poses"].astype(np.float64),
+            joint_poses=mocap["joint_poses"].astype(np.float64),
+            gaze=GazeStream(
+                gaze["times_s"],
+                gaze["origins"].astype(np.float64),
+                gaze["far_points"].astype(np.float64),
+                gaze["confidence"].astype(np.float64),
+            ),
+            labels=labels,
+            start_time_unix=start_time,
+            source=source,
+            metadata={str(k): str(v) for k, v in metadata.items()},
+        )
+    except HaraInputError as exc:
+        raise HaraInputError(f"{path}: {exc}") from exc
+
+
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _read_labels(root: h5py.File, path: Path) -> Segments | None:
+    group = root.get("labels")
+    if group is None or group["label_ids"].shape[0] == 0:
+        return None
+    names = json.loads(_text(group.attrs["vocabulary"]))
+    vocabulary = LabelVocabulary(tuple(names), _text(group.attrs["background"]))
+    try:
+        return Segments(group["boundaries_s"][:], group["label_ids"][:].astype(np.int64), vocabulary)
+    except HaraInputError as exc:
+        raise HaraInputError(f"{path}: the stored labels are invalid ({exc}).") from exc

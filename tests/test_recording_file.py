@@ -1,0 +1,143 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from hara.errors import HaraInputError
+from hara.labels import LabelVocabulary, Segments
+from hara.recording_file import RecordingWriter, read_recording, write_labels, write_recording
+from hara.scene import default_scene
+
+from conftest import make_recording
+
+
+def test_round_trip_keeps_every_stream(tmp_path, recording):
+    path = tmp_path / "s.h5"
+    write_recording(path, recording)
+    back = read_recording(path)
+    np.testing.assert_array_equal(back.times_s, recording.times_s)
+    np.testing.assert_allclose(back.object_poses, recording.object_poses, atol=1e-6)
+    np.testing.assert_allclose(back.joint_poses, recording.joint_poses, atol=1e-6)
+    np.testing.assert_array_equal(back.gaze.times_s, recording.gaze.times_s)
+    np.testing.assert_allclose(back.gaze.far_points, recording.gaze.far_points, atol=1e-5)
+    assert back.scene == recording.scene
+    assert back.labels is not None and back.labels.labels == ("null", "reaching", "placing")
+    assert back.source == "test" and back.metadata == {"actor": "tester"}
+    assert back.start_time_unix == 1_700_000_000.0
+
+
+def test_nan_survives_and_labels_can_be_replaced(tmp_path, recording):
+    poses = recording.object_poses.copy()
+    poses[10:20, 3] = np.nan
+    rec = type(recording)(recording.scene, recording.times_s, poses, recording.joint_poses, labels=None)
+    path = tmp_path / "s.h5"
+    write_recording(path, rec)
+    assert read_recording(path).labels is None
+    vocab = LabelVocabulary(("idle", "approach", "lift"), "idle")
+    write_labels(path, Segments.from_labels([0, 1, 2], ["approach", "lift"], vocab))
+    back = read_recording(path)
+    assert np.isnan(back.object_poses[10:20, 3]).all() and np.isfinite(back.object_poses[20:, 3]).all()
+    assert back.labels.vocabulary == vocab and back.labels.labels == ("approach", "lift")
+
+
+def test_never_overwrites_without_force(tmp_path, recording):
+    path = tmp_path / "s.h5"
+    path.write_bytes(b"precious")
+    with pytest.raises(HaraInputError, match="s.h5: already exists; pass --force to overwrite it"):
+        write_recording(path, recording)
+    assert path.read_bytes() == b"precious"
+    write_recording(path, recording, force=True)
+    assert len(read_recording(path)) == len(recording)
+
+
+def test_bad_files_get_one_clear_message(tmp_path, recording):
+    with pytest.raises(HaraInputError, match="missing.h5: no such file"):
+        read_recording(tmp_path / "missing.h5")
+    text = tmp_path / "notes.h5"
+    text.write_text("hello")
+    with pytest.raises(HaraInputError, match="notes.h5: not an HDF5 file"):
+        read_recording(text)
+    good = tmp_path / "good.h5"
+    write_recording(good, recording)
+    data = good.read_bytes()
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(HaraInputError, match="cut.h5: the HDF5 file is truncated"):
+        read_recording(cut)
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = np.arange(3)
+    with pytest.raises(HaraInputError, match="other.h5: an HDF5 file, but not a hara recording"):
+        read_recording(other)
+    future = tmp_path / "future.h5"
+    write_recording(future, recording)
+    with h5py.File(future, "r+") as f:
+        f.attrs["format_version"] = 7
+    with pytest.raises(HaraInputError, match="future.h5: recording format version 7 is not supported; this hara reads version 1"):
+        read_recording(future)
+    broken = tmp_path / "broken.h5"
+    write_recording(broken, recording)
+    with h5py.File(broken, "r+") as f:
+        del f["gaze/times_s"]
+    with pytest.raises(HaraInputError, match="broken.h5: not a complete hara recording; the dataset /gaze/times_s is missing"):
+        read_recording(broken)
+
+
+def test_streaming_writer_can_be_read_while_open(tmp_path):
+    scene = default_scene()
+    path = tmp_path / "live.h5"
+    writer = RecordingWriter(path, scene, source="natnet", flush_interval_s=0.05)
+    for k in range(5):
+        writer.append_frames(np.arange(k * 12, (k + 1) * 12) / 120, np.zeros((12, 9, 7)), np.zeros((12, 13, 7)))
+        writer.append_gaze(k * 0.1, [0, 0, 1.6], [1, 0, 1.6], 0.9)
+    writer.flush()
+    with h5py.File(path, "r", swmr=True) as f:
+        assert f["mocap/times_s"].shape == (60,)
+    writer.close(Segments.single(0.0, 0.5))
+    back = read_recording(path)
+    assert len(back) == 60 and len(back.gaze) == 5 and back.source == "natnet"
+
+
+_WRITER_SCRIPT = """
+import sys, time
+import numpy as np
+from hara.recording_file import RecordingWriter
+from hara.scene import default_scene
+writer = RecordingWriter(sys.argv[1], default_scene(), source="natnet", flush_interval_s=1.0)
+frame = 0
+while True:
+    t = frame / 120
+    poses = np.full((12, 9, 7), float(frame))
+    poses[:, :, 0] = (frame + np.arange(12))[:, None]
+    writer.append_frames((frame + np.arange(12)) / 120, poses, np.zeros((12, 13, 7)))
+    frame += 12
+    print(frame, flush=True)
+    time.sleep(0.1)
+"""
+
+
+def test_sigkill_loses_at_most_the_last_second(tmp_path):
+    path = tmp_path / "crash.h5"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER_SCRIPT, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    appended = 0
+    deadline = time.monotonic() + 60
+    assert proc.stdout is not None
+    while appended < 12 * 30 and time.monotonic() < deadline:  # about 3 s of frames
+        appended = int(proc.stdout.readline())
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    back = read_recording(path)
+    assert appended >= 360
+    # Frames appended in the last second (120 of them, plus one batch of slack) may be lost.
+    assert len(back) >= appended - 120 - 12
+    np.testing.assert_allclose(back.times_s, np.arange(len(back)) / 120)
+    np.testing.assert_allclose(back.object_poses[:, 0, 0], np.arange(len(back)))
