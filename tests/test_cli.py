@@ -7,12 +7,11 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import make_recording
 from hara import __version__
 from hara.cli import app, main
 from hara.recording import GazeStream, Recording
 from hara.recording_file import write_recording
-
-from conftest import make_recording
 
 
 def run(capsys, *args):

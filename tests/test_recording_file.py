@@ -1,10 +1,8 @@
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -14,8 +12,6 @@ from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.recording_file import RecordingWriter, read_recording, write_labels, write_recording
 from hara.scene import default_scene
-
-from conftest import make_recording
 
 
 def test_round_trip_keeps_every_stream(tmp_path, recording):
