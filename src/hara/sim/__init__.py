@@ -1,0 +1,40 @@
+"""The simulated lab: an actor who follows a random recording script in the thesis's scene.
+
+Sessions come out as labeled :class:`hara.recording.Recording` objects with motion capture at
+120 Hz (objects and an upper-body skeleton), a raw ~200 Hz gaze stream and activity labels
+whose statistics follow thesis Table 3.2.
+
+>>> from hara.sim import simulate_session
+>>> recording = simulate_session(duration_s=60.0, seed=1)  # doctest: +SKIP
+"""
+
+from hara.sim.actions import SimEvent
+from hara.sim.scenario import (
+    ActivityMix,
+    ActorSpec,
+    GazeModel,
+    Scenario,
+    TablePlacement,
+    Timing,
+    TrackingNoise,
+    load_scenario,
+    parse_scenario,
+)
+from hara.sim.session import SessionTruth, simulate, simulate_session, simulate_session_with_truth
+
+__all__ = [
+    "ActivityMix",
+    "ActorSpec",
+    "GazeModel",
+    "Scenario",
+    "SessionTruth",
+    "SimEvent",
+    "TablePlacement",
+    "Timing",
+    "TrackingNoise",
+    "load_scenario",
+    "parse_scenario",
+    "simulate",
+    "simulate_session",
+    "simulate_session_with_truth",
+]
