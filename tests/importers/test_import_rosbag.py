@@ -1,0 +1,134 @@
+"""ROS bags into sessions: tf, PoseStamped and messages whose definitions the bag carries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from conftest import make_recording
+from hara.errors import HaraInputError
+from hara.exporters import write_ros1_bag, write_ros2_bag
+from hara.importers import import_rosbag, load_bag_map
+from hara.importers.rosbag import bag_topics
+from hara.recording import Recording
+
+BAG_MAP = """\
+world_frame: world
+rate_hz: 120
+topics:
+  /tf:
+    frames:
+      cup: cup
+      bowl: {object: bowl}
+  /hara/joints/Head/pose: {joint: Head}
+  /hara/joints/RHand/pose: RHand
+"""
+
+
+@pytest.fixture(scope="module")
+def recording():
+    rec = make_recording(60, seed=9)
+    objects = rec.object_poses.copy()
+    objects[20:25, rec.scene.index("cup")] = np.nan
+    return Recording(rec.scene, rec.times_s, objects, rec.joint_poses, start_time_unix=rec.start_time_unix,
+                     source="test")
+
+
+@pytest.mark.parametrize("kind", ["mcap", "sqlite3", "ros1"])
+def test_exported_bags_import_back_to_the_same_poses(tmp_path, recording, kind):
+    if kind == "ros1":
+        bag = write_ros1_bag(recording, tmp_path / "s.bag")
+    else:
+        bag = write_ros2_bag(recording, tmp_path / ("s.mcap" if kind == "mcap" else "s_bag"), storage=kind)
+        if kind == "sqlite3":
+            bag = bag / "s_bag.db3"  # a bare .db3 reads too
+    (tmp_path / "map.yaml").write_text(BAG_MAP)
+    result = import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+    rec = result.recording
+    assert len(rec) == 60 and rec.start_time_unix == pytest.approx(recording.start_time_unix)
+    np.testing.assert_allclose(rec.times_s, recording.times_s, atol=1e-9)
+    scene = recording.scene
+    for name in ("cup", "bowl"):
+        got, want = rec.object_poses[:, scene.index(name)], recording.object_poses[:, scene.index(name)]
+        finite = np.isfinite(want).all(axis=1)
+        assert (np.isfinite(got).all(axis=1) == finite).all()
+        np.testing.assert_allclose(got[finite], want[finite], atol=1e-6)
+    for joint in ("Head", "RHand"):
+        index = scene.skeleton.joints.index(joint)
+        np.testing.assert_allclose(rec.joint_poses[:, index], recording.joint_poses[:, index], atol=1e-6)
+    assert np.isnan(rec.object_poses[:, scene.index("box")]).all()
+    assert "object box" in result.report.untracked
+    assert any("tf world -> scrubber" in d for d in result.report.dropped)
+    assert result.report.assumption("frame rate").value == "120 Hz"
+
+
+def _custom_bag(tmp_path, *, ros1=False):
+    definition = "std_msgs/Header header\ngeometry_msgs/Point p\nfloat64 qx\nfloat64 qy\nfloat64 qz\nfloat64 qw\n"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(definition, "lab_msgs/msg/Tracker"))
+    Tracker = store.types["lab_msgs/msg/Tracker"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Point = store.types["geometry_msgs/msg/Point"]
+    times_ns = 1_700_000_000 * 10**9 + np.arange(30) * 10_000_000
+    path = tmp_path / ("lab.bag" if ros1 else "lab")
+    writer = Writer1(path) if ros1 else Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    with writer:
+        connection = writer.add_connection("/lab/tracker", "lab_msgs/msg/Tracker", typestore=store)
+        for i, t_ns in enumerate(times_ns.tolist()):
+            stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+            header = Header(seq=i, stamp=stamp, frame_id="world") if ros1 else Header(stamp=stamp, frame_id="world")
+            angle = 0.01 * i
+            message = Tracker(header=header, p=Point(x=0.1 * i, y=1.0, z=0.5), qx=0.0, qy=0.0,
+                              qz=float(np.sin(angle / 2)), qw=float(np.cos(angle / 2)))
+            raw = store.serialize_ros1(message, Tracker.__msgtype__) if ros1 else store.serialize_cdr(
+                message, Tracker.__msgtype__)
+            writer.write(connection, t_ns, raw)
+    return path if ros1 else next(path.glob("*.mcap"))
+
+
+@pytest.mark.parametrize("ros1", [False, True])
+def test_a_message_type_defined_only_in_the_bag(tmp_path, recording, ros1):
+    bag = _custom_bag(tmp_path, ros1=ros1)
+    assert bag_topics(bag)["/lab/tracker"] == ("lab_msgs/msg/Tracker", 30)
+    (tmp_path / "map.yaml").write_text(
+        "topics:\n  /lab/tracker:\n    object: box\n    position: p\n    orientation: [qx, qy, qz, qw]\n"
+        "    stamp: header.stamp\n")
+    result = import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+    rec = result.recording
+    box = rec.object_poses[:, recording.scene.index("box")]
+    assert len(rec) == 30 and result.report.frame_rate_hz == pytest.approx(100, rel=1e-6)
+    np.testing.assert_allclose(box[:, 0], 0.1 * np.arange(30), atol=1e-6)
+    np.testing.assert_allclose(box[7, 3:], [0, 0, np.sin(0.035), np.cos(0.035)], atol=1e-6)
+    assert result.report.assumption("frame rate").guessed
+
+
+def test_bag_map_problems_name_the_line(tmp_path, recording):
+    bag = _custom_bag(tmp_path)
+    cases = [
+        ("topics:\n  /lab/tracker: box\n  /lab/missing: cup\n", r"map.yaml, line 3: the topic '/lab/missing' is not in"),
+        ("topics:\n  /lab/tracker: box\n", r"map.yaml, line 2: the topic '/lab/tracker' carries lab_msgs/msg/Tracker; "
+                                           r"say which fields"),
+        ("topics:\n  /lab/tracker:\n    object: box\n    position: pos\n    orientation: [qx, qy, qz, qw]\n",
+         r"map.yaml, line 2: 'pos' is not a field of lab_msgs/msg/Tracker"),
+        ("topics:\n  /lab/tracker:\n    object: teapot\n    position: p\n    orientation: [qx, qy, qz, qw]\n",
+         r"map.yaml, line 2: 'teapot' is not an object of the scene"),
+        ("topics:\n  /lab/tracker: {frames: {a: cup}}\n", r"map.yaml, line 2: 'frames' needs a tf topic"),
+    ]
+    for text, message in cases:
+        (tmp_path / "map.yaml").write_text(text)
+        with pytest.raises(HaraInputError, match=message):
+            import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+    (tmp_path / "map.yaml").write_text("time: header\nrate_hz: -3\ntopics:\n  /lab/tracker: box\n")
+    with pytest.raises(HaraInputError, match=r"map.yaml, line 2: 'rate_hz' must be a positive number"):
+        load_bag_map(tmp_path / "map.yaml")
+    (tmp_path / "map.yaml").write_text("topics:\n  /lab/tracker:\n    object: box\n    colour: red\n")
+    with pytest.raises(HaraInputError, match=r"map.yaml, line 2: unknown key 'colour'"):
+        load_bag_map(tmp_path / "map.yaml")
+    (tmp_path / "junk.mcap").write_bytes(b"not a bag at all")
+    (tmp_path / "map.yaml").write_text("topics:\n  /lab/tracker: box\n")
+    with pytest.raises(HaraInputError, match=r"junk.mcap: not a readable ROS bag"):
+        import_rosbag(tmp_path / "junk.mcap", load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
