@@ -16,6 +16,9 @@ def _reference_alignment(times, frame_times, values, max_gap):
             continue
         before = np.flatnonzero(times < t)
         after = np.flatnonzero(times > t)
+        if after.size == 0 and before.size and t - times[before[-1]] <= max_gap:
+            out.append(values[before[-1]])  # the newest sample is held
+            continue
         if before.size == 0 or after.size == 0 or times[after[0]] - times[before[-1]] > max_gap:
             out.append(np.full(values.shape[1], np.nan))
             continue
@@ -33,7 +36,7 @@ def test_gaze_alignment_matches_a_per_frame_reference():
     far = rng.normal(size=(times.size, 3))
     conf = np.ones(times.size)
     conf[::17] = 0.0  # dropouts
-    frame_times = np.arange(0, 2, 1 / 120)
+    frame_times = np.arange(0, 2.05, 1 / 120)
     aligned = align_gaze(GazeStream(times, origins, far, conf), frame_times)
     keep = conf > 0
     expected = _reference_alignment(times[keep], frame_times, np.concatenate([origins, far], 1)[keep], 0.025)
@@ -78,3 +81,10 @@ def test_shapes_are_checked():
         Recording(scene, np.arange(3.0), np.zeros((3, 9, 7)), np.zeros((3, 12, 7)))
     with pytest.raises(HaraInputError, match="strictly increasing"):
         Recording(scene, np.array([0.0, 0.0, 1.0]), np.zeros((3, 9, 7)), np.zeros((3, 13, 7)))
+
+
+def test_live_window_holds_the_newest_gaze_sample():
+    gaze = GazeStream(np.array([0.0, 0.005, 0.010]), np.zeros((3, 3)), np.ones((3, 3)) * [[1], [2], [3]], np.ones(3))
+    aligned = align_gaze(gaze, np.array([0.012, 0.030, 0.040]))
+    np.testing.assert_array_equal(aligned.valid, [True, True, False])
+    np.testing.assert_allclose(aligned.far_points[:2, 0], [3.0, 3.0])

@@ -84,7 +84,8 @@ def align_gaze(
     """Linearly interpolate valid gaze samples at the frame times.
 
     A frame gets gaze when valid samples lie on both sides of it no more than ``max_gap_s``
-    apart (or one lies exactly on it); otherwise it is marked invalid.
+    apart (or one lies exactly on it); a frame after the newest sample holds that sample for
+    up to ``max_gap_s`` (the newest frames of a live stream); otherwise it is marked invalid.
 
     Parameters
     ----------
@@ -116,9 +117,13 @@ def align_gaze(
     exact = (after < sample_times.size) & (sample_times[after_c] == times)
     bracketed = (after > 0) & (after < sample_times.size)
     gap = sample_times[after_c] - sample_times[before_c]
-    valid = exact | (bracketed & (gap <= max_gap_s))
+    # After the newest sample (a live stream's newest frames) the last sample is held for
+    # up to max_gap_s, so a live window's newest frame has gaze as a recorded one would.
+    held = (after == sample_times.size) & (times - sample_times[-1] <= max_gap_s)
+    valid = exact | (bracketed & (gap <= max_gap_s)) | held
     safe_gap = np.where(gap > 0, gap, 1.0)
     weight = np.where(exact, 1.0, np.clip((times - sample_times[before_c]) / safe_gap, 0.0, 1.0))[:, None]
+    weight = np.where(held[:, None], 0.0, weight)
     values = (1.0 - weight) * samples[before_c] + weight * samples[after_c]
     values[~valid] = np.nan
     return AlignedGaze(values[:, :3], values[:, 3:], valid)

@@ -1,0 +1,336 @@
+"""Features of whole sessions: a per-session cache, and the file that `hara features` writes.
+
+:func:`session_features` computes the 684 vector of one session file at a fixed rate and
+caches it: a cache entry is keyed by the session file's resolved path, size and
+modification time, the sample rate and :data:`FEATURE_VERSION`, and is recomputed when any
+of them changes (relabeling a session rewrites the file, so it recomputes too).
+
+The feature file (HDF5), format ``hara-features`` version 1::
+
+    /                     attrs: format, format_version, feature_version, rate_hz, created_by
+    /columns/svm684       (684,) column names (utf-8), see hara.features.schema
+    /columns/svm432       (432,) column names of the vector without gaze
+    /columns/svm432_index (432,) int64: where each of those columns sits in svm684
+    /sessions/<name>      attrs: source (the session path), label_names (JSON), background, labeled
+        times_s           (S,) float64     sample times, seconds from the session start
+        svm684            (S, 684) float32 0 where missing
+        svm684_valid      (S, 684) bool
+        label_ids         (S,) int32       label at each sample time (the background where unlabeled)
+        primaries         (S, 9) int16     scene index of each primary slot's object, -1 empty
+        references        (S, 9, 3) int16
+
+The 432 vector is ``svm684[:, svm432_index]`` (and likewise its mask), a column selection,
+so it is not stored twice. The matrices use h5py's LZF filter (fast; HDF5 tools other than
+h5py need the LZF plugin to read them).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from numpy.typing import NDArray
+
+from hara import __version__
+from hara.errors import HaraInputError
+from hara.features.frames import check_rate, uniform_sample_times
+from hara.features.schema import FEATURE_VERSION, svm_schema
+from hara.features.svm import SvmFeatures, svm_features
+from hara.labels import LabelVocabulary
+from hara.recording_file import read_recording
+
+FILE_FORMAT = "hara-features"
+FILE_FORMAT_VERSION = 1
+#: Bump when the layout of a cache entry changes.
+CACHE_FORMAT_VERSION = 1
+DEFAULT_RATE_HZ = 10.0
+
+
+@dataclass(frozen=True)
+class SessionFeatures:
+    """The 684 vector of one session at fixed-rate sample times, with the labels there.
+
+    Attributes
+    ----------
+    name : str
+        The session's name in a feature file (its file stem, made unique).
+    source : str
+        The session file's path as given.
+    times_s : ndarray, shape (S,)
+    values : ndarray of float32, shape (S, 684)
+    valid : ndarray of bool, shape (S, 684)
+    primaries : ndarray of int16, shape (S, 9)
+    references : ndarray of int16, shape (S, 9, 3)
+    label_ids : ndarray of int64, shape (S,)
+    vocabulary : LabelVocabulary
+    labeled : bool
+        False when the session has no labels (every id is then the background).
+    """
+
+    name: str
+    source: str
+    times_s: NDArray[np.float64]
+    values: NDArray[np.float32]
+    valid: NDArray[np.bool_]
+    primaries: NDArray[np.int16]
+    references: NDArray[np.int16]
+    label_ids: NDArray[np.int64]
+    vocabulary: LabelVocabulary
+    labeled: bool
+
+    def svm(self, *, gaze: bool = True) -> SvmFeatures:
+        """As :class:`SvmFeatures` (float64): the 684 vector, or the 432 vector with ``gaze=False``."""
+        features = SvmFeatures(
+            times_s=self.times_s,
+            values=self.values.astype(np.float64),
+            valid=self.valid,
+            schema=svm_schema(gaze=True),
+            primaries=self.primaries.astype(np.int64),
+            references=self.references.astype(np.int64),
+        )
+        return features if gaze else features.without_gaze()
+
+
+def compute_session_features(path: str | Path, *, rate_hz: float = DEFAULT_RATE_HZ) -> SessionFeatures:
+    """Read a session file and compute its features at ``rate_hz`` (no cache).
+
+    Raises
+    ------
+    HaraInputError
+        When the file cannot be read as a recording, or the rate is not positive.
+    """
+    path = Path(path)
+    rate_hz = check_rate(rate_hz)
+    recording = read_recording(path)
+    times = uniform_sample_times(recording, rate_hz)
+    features = svm_features(recording, times)
+    labels = recording.labels
+    vocabulary = labels.vocabulary if labels is not None else LabelVocabulary()
+    label_ids = labels.label_ids_at(times) if labels is not None else np.full(times.size, vocabulary.background_id)
+    return SessionFeatures(
+        name=path.stem,
+        source=str(path),
+        times_s=times,
+        values=features.values.astype(np.float32),
+        valid=features.valid,
+        primaries=features.primaries.astype(np.int16),
+        references=features.references.astype(np.int16),
+        label_ids=np.asarray(label_ids, dtype=np.int64),
+        vocabulary=vocabulary,
+        labeled=labels is not None,
+    )
+
+
+def _cache_key(path: Path, rate_hz: float) -> dict[str, object]:
+    stat = path.stat()
+    return {
+        "session": str(path.resolve()),
+        "size": stat.st_size,
+        "mtime_ns": stat.st_mtime_ns,
+        "rate_hz": rate_hz,
+        "feature_version": FEATURE_VERSION,
+        "cache_format": CACHE_FORMAT_VERSION,
+    }
+
+
+def cache_path(cache_dir: str | Path, session: str | Path, rate_hz: float) -> Path:
+    """Where the cache entry of ``session`` at ``rate_hz`` lives."""
+    session = Path(session)
+    digest = hashlib.sha256(f"{session.resolve()}\n{rate_hz!r}".encode()).hexdigest()[:16]
+    return Path(cache_dir) / f"{session.stem}-{digest}.npz"
+
+
+def _read_cache(entry: Path, key: dict[str, object], path: Path) -> SessionFeatures | None:
+    if not entry.is_file():
+        return None
+    try:
+        with np.load(entry, allow_pickle=False) as data:
+            if json.loads(str(data["key"])) != key:
+                return None
+            meta = json.loads(str(data["meta"]))
+            return SessionFeatures(
+                name=path.stem,
+                source=str(path),
+                times_s=data["times_s"],
+                values=data["values"],
+                valid=data["valid"],
+                primaries=data["primaries"],
+                references=data["references"],
+                label_ids=data["label_ids"],
+                vocabulary=LabelVocabulary(tuple(meta["label_names"]), meta["background"]),
+                labeled=bool(meta["labeled"]),
+            )
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return None  # a damaged or foreign entry is rebuilt, like a missing one
+
+
+def _write_cache(entry: Path, key: dict[str, object], features: SessionFeatures) -> None:
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise HaraInputError(f"{entry.parent}: cannot hold the feature cache ({exc.strerror or exc}).") from exc
+    meta = {"label_names": list(features.vocabulary.names), "background": features.vocabulary.background,
+            "labeled": features.labeled}
+    temporary = entry.with_name(f".{entry.name}.{os.getpid()}.tmp")
+    try:
+        with temporary.open("wb") as file:
+            np.savez(file, key=np.array(json.dumps(key)), meta=np.array(json.dumps(meta)),
+                     times_s=features.times_s, values=features.values, valid=features.valid,
+                     primaries=features.primaries, references=features.references, label_ids=features.label_ids)
+        os.replace(temporary, entry)
+    finally:
+        if temporary.exists():
+            temporary.unlink()
+
+
+def session_features(
+    path: str | Path, *, rate_hz: float = DEFAULT_RATE_HZ, cache_dir: str | Path | None = None
+) -> tuple[SessionFeatures, bool]:
+    """The features of a session file, from the cache when it is current.
+
+    Parameters
+    ----------
+    path : path
+        The session (recording) file.
+    rate_hz : float
+        Samples per second of session time, from its first frame (default 10).
+    cache_dir : path, optional
+        The cache folder (created when needed); None neither reads nor writes a cache.
+
+    Returns
+    -------
+    features : SessionFeatures
+    from_cache : bool
+
+    Raises
+    ------
+    HaraInputError
+        When the session cannot be read as a recording, or the rate is not positive.
+    """
+    path = Path(path)
+    rate_hz = check_rate(rate_hz)
+    if cache_dir is None:
+        return compute_session_features(path, rate_hz=rate_hz), False
+    if not path.is_file():
+        read_recording(path)  # raises the reader's message for a missing file or a folder
+    key = _cache_key(path, rate_hz)
+    entry = cache_path(cache_dir, path, rate_hz)
+    cached = _read_cache(entry, key, path)
+    if cached is not None:
+        return cached, True
+    features = compute_session_features(path, rate_hz=rate_hz)
+    _write_cache(entry, key, features)
+    return features, False
+
+
+# --------------------------------------------------------------------------------------
+# The feature file
+
+
+def _unique_names(sessions: Sequence[SessionFeatures]) -> list[str]:
+    names: list[str] = []
+    for session in sessions:
+        name, suffix = session.name, 2
+        while name in names:
+            name, suffix = f"{session.name}-{suffix}", suffix + 1
+        names.append(name)
+    return names
+
+
+def write_feature_file(
+    path: str | Path, sessions: Sequence[SessionFeatures], *, rate_hz: float, force: bool = False
+) -> None:
+    """Write sessions' features to a new HDF5 feature file (layout in the module docstring).
+
+    The file appears only when complete (written beside it, then renamed).
+
+    Raises
+    ------
+    HaraInputError
+        When the file exists and ``force`` is False, or its folder does not exist.
+    """
+    path = Path(path)
+    if path.exists() and not force:
+        raise HaraInputError(f"{path}: already exists; pass --force to overwrite it.")
+    if not path.parent.is_dir():
+        raise HaraInputError(f"{path}: the folder {path.parent} does not exist.")
+    full, no_gaze = svm_schema(gaze=True), svm_schema(gaze=False)
+    # A name of our own beside the target (not mkstemp, whose files are private to the user).
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(temporary, "w", track_order=True) as root:
+            root.attrs.update({"format": FILE_FORMAT, "format_version": FILE_FORMAT_VERSION,
+                               "feature_version": FEATURE_VERSION, "rate_hz": rate_hz,
+                               "created_by": f"hara {__version__}"})
+            strings = h5py.string_dtype("utf-8")
+            root.create_dataset("columns/svm684", data=np.array(full.columns, dtype=object), dtype=strings)
+            root.create_dataset("columns/svm432", data=np.array(no_gaze.columns, dtype=object), dtype=strings)
+            root.create_dataset("columns/svm432_index", data=full.indices(no_gaze.columns))
+            session_groups = root.create_group("sessions", track_order=True)
+            for name, session in zip(_unique_names(sessions), sessions, strict=True):
+                group = session_groups.create_group(name)
+                group.attrs.update({"source": session.source, "label_names": json.dumps(list(session.vocabulary.names)),
+                                    "background": session.vocabulary.background, "labeled": session.labeled})
+                # Compression needs chunks, and HDF5 cannot chunk an empty dataset.
+                packed = {"compression": "lzf"} if session.times_s.size else {}
+                group.create_dataset("times_s", data=session.times_s)
+                group.create_dataset("label_ids", data=session.label_ids.astype(np.int32))
+                group.create_dataset("primaries", data=session.primaries)
+                group.create_dataset("references", data=session.references)
+                group.create_dataset("svm684", data=session.values, **packed)
+                group.create_dataset("svm684_valid", data=session.valid, **packed)
+        os.replace(temporary, path)
+    finally:
+        if temporary.exists():
+            temporary.unlink()
+
+
+def read_feature_file(path: str | Path) -> list[SessionFeatures]:
+    """The sessions of a feature file written by :func:`write_feature_file`.
+
+    Raises
+    ------
+    HaraInputError
+        When the file is missing, not a feature file, of another format version, or was
+        made with another :data:`FEATURE_VERSION`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise HaraInputError(f"{path}: no such file.")
+    try:
+        root = h5py.File(path, "r")
+    except OSError as exc:
+        raise HaraInputError(f"{path}: not an HDF5 feature file ({exc}).") from exc
+    with root:
+        if root.attrs.get("format") != FILE_FORMAT:
+            raise HaraInputError(f"{path}: an HDF5 file, but not a hara feature file.")
+        if int(root.attrs.get("format_version", -1)) != FILE_FORMAT_VERSION:
+            raise HaraInputError(f"{path}: feature file format version {root.attrs.get('format_version')} "
+                                 f"is not supported; this hara reads version {FILE_FORMAT_VERSION}.")
+        if root.attrs.get("feature_version") != FEATURE_VERSION:
+            raise HaraInputError(f"{path}: made with features {root.attrs.get('feature_version')!r}; this hara "
+                                 f"computes {FEATURE_VERSION!r}. Run `hara features` again.")
+        sessions = []
+        for name, group in root.get("sessions", {}).items():
+            sessions.append(SessionFeatures(
+                name=name,
+                source=str(group.attrs["source"]),
+                times_s=group["times_s"][:],
+                values=group["svm684"][:],
+                valid=group["svm684_valid"][:],
+                primaries=group["primaries"][:],
+                references=group["references"][:],
+                label_ids=group["label_ids"][:].astype(np.int64),
+                vocabulary=LabelVocabulary(tuple(json.loads(group.attrs["label_names"])),
+                                           str(group.attrs["background"])),
+                labeled=bool(group.attrs["labeled"]),
+            ))
+    return sessions
+
