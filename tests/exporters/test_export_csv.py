@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import hara.cli.io  # noqa: F401  (registers `hara import` and `hara export` until the lead wires it in)
 from conftest import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError

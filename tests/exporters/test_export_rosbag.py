@@ -7,7 +7,6 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-import hara.cli.io  # noqa: F401  (registers `hara import` and `hara export` until the lead wires it in)
 from conftest import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError

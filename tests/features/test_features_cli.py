@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-import hara.cli.features  # noqa: F401  (registers the command until hara.cli imports it)
 import hara.features.store as store
 from conftest import make_recording
 from hara.cli import main

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from io_test_files import lab_scene_yaml, random_quaternions, write_motive_csv
 
-import hara.cli.io  # noqa: F401  (registers `hara import` and `hara export` until the lead wires it in)
 from conftest import make_recording
 from hara.cli import main
 from hara.recording_file import read_recording, write_recording

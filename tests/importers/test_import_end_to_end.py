@@ -1,6 +1,6 @@
 """A session made from a Motive CSV, a Pupil export and a label CSV with its own vocabulary goes
-through the rest of hara. Today that is `hara info` and `hara labels import`; append `hara features`,
-`hara train` and `hara evaluate` to `_later_commands` when they exist."""
+through the rest of hara: `hara labels import`, `hara info` and `hara features`; append `hara train`
+and `hara evaluate` to `_later_commands` when they exist."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from io_test_files import TEST_DATA, random_quaternions, real, write_motive_csv
 
-import hara.cli.io  # noqa: F401  (registers `hara import` and `hara export` until the lead wires it in)
 from hara.cli import main
 from hara.recording_file import read_recording
 
@@ -42,8 +41,8 @@ def run(capsys, *args):
 
 
 def _later_commands(session, tmp_path):
-    """`hara features`, `hara train`, `hara evaluate` go here once they exist."""
-    return []
+    """The commands after import: features now; `hara train` and `hara evaluate` go here once they exist."""
+    return [["features", session, "--out", tmp_path / f"{session.stem}_features.h5", "--cache-dir", tmp_path / "cache"]]
 
 
 def _go_through_hara(capsys, tmp_path, session, labels_csv, vocabulary, background, *, frames, gaze_samples,
