@@ -2,51 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from hara_testing import make_recording
 
-from hara.labels import Segments
-from hara.recording import GazeStream, Recording
-from hara.scene import default_scene
-
-
-def make_recording(frames: int = 240, *, seed: int = 0, rate_hz: float = 120.0) -> Recording:
-    """A recording of the thesis scene with random poses, gaze at ~200 Hz and three segments."""
-    rng = np.random.default_rng(seed)
-    scene = default_scene()
-    times = np.arange(frames) / rate_hz
-    n_objects, n_joints = len(scene.objects), len(scene.skeleton.joints)
-    objects = np.concatenate(
-        [rng.uniform(-1, 1, (frames, n_objects, 3)), _unit_quaternions(rng, (frames, n_objects))], axis=2
-    )
-    joints = np.concatenate(
-        [rng.uniform(-1, 1, (frames, n_joints, 3)), _unit_quaternions(rng, (frames, n_joints))], axis=2
-    )
-    duration = frames / rate_hz
-    gaze_times = np.arange(0.0, duration, 1 / 200) + rng.uniform(0, 1e-3, int(np.ceil(duration * 200)))
-    gaze = GazeStream(
-        gaze_times,
-        rng.uniform(-1, 1, (gaze_times.size, 3)),
-        rng.uniform(-10, 10, (gaze_times.size, 3)),
-        rng.uniform(0.5, 1.0, gaze_times.size),
-    )
-    labels = Segments.from_labels([0.0, duration / 3, 2 * duration / 3, duration], ["null", "reaching", "placing"])
-    return Recording(
-        scene=scene,
-        times_s=times,
-        object_poses=objects,
-        joint_poses=joints,
-        gaze=gaze,
-        labels=labels,
-        start_time_unix=1_700_000_000.0,
-        source="test",
-        metadata={"actor": "tester"},
-    )
-
-
-def _unit_quaternions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    q = rng.normal(size=(*shape, 4))
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+from hara.recording import Recording
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara import __version__
 from hara.cli import app, main
 from hara.recording import GazeStream, Recording

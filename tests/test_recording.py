@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.recording import GazeStream, Recording, align_gaze
 from hara.scene import default_scene

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.exporters import write_csv_folder

@@ -7,7 +7,7 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.exporters import write_ros1_bag, write_ros2_bag

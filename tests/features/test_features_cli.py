@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import hara.features.store as store
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.features import svm_features, svm_schema, uniform_sample_times

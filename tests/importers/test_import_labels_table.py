@@ -7,7 +7,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.importers import import_labels
 from hara.labels import LabelVocabulary

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from io_test_files import random_quaternions, write_motive_csv
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.exporters import export_session, write_ros2_bag
 from hara.exporters.rosbag import predicted_segments

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from viz_fixtures import make_predictions
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.predictions import (

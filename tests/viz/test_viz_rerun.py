@@ -9,7 +9,7 @@ import pytest
 import rerun as rr
 from viz_fixtures import make_predictions, rrd_column, rrd_row_counts
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.recording import GazeStream

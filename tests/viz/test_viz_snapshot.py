@@ -9,7 +9,7 @@ import pytest
 from matplotlib.image import imread
 from viz_fixtures import make_predictions
 
-from conftest import make_recording
+from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import Segments
 from hara.viz.snapshot import (

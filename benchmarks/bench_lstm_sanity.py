@@ -1,0 +1,78 @@
+"""The thesis's sanity check of the simple LSTM (thesis 6.3.2, issue 7).
+
+75,000 synthetic 2D trajectories (:mod:`hara.models.lstm_sanity`), the first half of each
+fed to the simple LSTM (3 x LSTM(32), dense softmax(8)) with the thesis configuration
+(RMSprop 1e-3, batch 512, early stopping after 10 epochs without validation-loss
+improvement); 80 % train, 20 % validate, as the activity data. Prints macro F1 and accuracy
+on the validation part and writes the learning curves. The target is macro F1 >= 0.95
+(the thesis: 0.96).
+
+Run with ``.venv/bin/python benchmarks/bench_lstm_sanity.py [--seed 0] [--curves FILE]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+import torch
+
+from hara.models.lstm import StackedLstmClassifier
+from hara.models.lstm_sanity import SANITY_TRAIN_FRACTION, SANITY_TRAJECTORIES, sanity_trajectories
+from hara.models.torch_training import THESIS_CONFIG, LstmConfig, choose_device, fit_network, predict_logits, seeded
+
+
+def macro_f1(truth: np.ndarray, predicted: np.ndarray, classes: int) -> float:
+    scores = []
+    for label in range(classes):
+        tp = np.sum((predicted == label) & (truth == label))
+        fp = np.sum((predicted == label) & (truth != label))
+        fn = np.sum((predicted != label) & (truth == label))
+        scores.append(2 * tp / (2 * tp + fp + fn) if tp + fp + fn else 0.0)
+    return float(np.mean(scores))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--count", type=int, default=SANITY_TRAJECTORIES)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="")
+    parser.add_argument("--curves", default="lstm_sanity_curves.png")
+    parser.add_argument("--json", default="")
+    args = parser.parse_args()
+    sequences, labels = sanity_trajectories(args.count, seed=args.seed)
+    split = int(round(SANITY_TRAIN_FRACTION * args.count))
+    train = {"sequences": torch.from_numpy(sequences[:split])}
+    val = {"sequences": torch.from_numpy(sequences[split:])}
+    config = LstmConfig(**{**THESIS_CONFIG.to_dict(), "threads": args.threads})
+    device = choose_device(args.device or None)
+    started = time.perf_counter()
+    with seeded(args.seed, threads=args.threads):
+        network = StackedLstmClassifier(2, 8)
+        history = fit_network(network, train, torch.from_numpy(labels[:split]), val, torch.from_numpy(labels[split:]),
+                              config=config, classes=8, device=device, description="sanity")
+    fit_s = time.perf_counter() - started
+    predicted = predict_logits(network, val).argmax(dim=1).numpy()
+    f1 = macro_f1(labels[split:], predicted, 8)
+    accuracy = float(np.mean(predicted == labels[split:]))
+    from hara.models.torch_training import plot_learning_curves
+
+    if args.curves:
+        plot_learning_curves(history, args.curves, title="simple LSTM on the synthetic trajectories")
+    result = {"macro_f1": f1, "accuracy": accuracy, "epochs": history.epochs, "best_epoch": history.best_epoch + 1,
+              "fit_s": fit_s, "mean_epoch_s": float(np.mean(history.epoch_s)), "device": str(device),
+              "threads": args.threads, "machine": platform.machine(), "seed": args.seed}
+    print(f"sanity: macro F1 {f1:.3f}, accuracy {accuracy:.3f} (target >= 0.95, thesis 0.96); "
+          f"{history.epochs} epochs (best {history.best_epoch + 1}), {fit_s:.0f} s on {device}, "
+          f"{args.threads} threads")
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(result, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Evaluation: datasets and splits, metrics, temporal smoothing, grid search, learning curves, reports."""

@@ -1,0 +1,532 @@
+# Interface used by the LSTM recognizers (issue 7): keep it stable.
+"""Datasets of labeled samples from session files, and their splits (DESIGN.md 8, thesis 6).
+
+A :class:`Dataset` is a struct of arrays over S samples: which session, the time, the true
+label; and the model inputs of every input kind on request (``dataset.inputs(kind)``,
+see :mod:`hara.models.inputs`): the SVM vectors come from the per-session feature cache
+(:func:`hara.features.session_features`), the LSTM sequences are computed from the session
+files at the sample times the first time they are asked for, and kept.
+
+The protocol of the thesis is :func:`load_sessions` then :func:`split_by_time`: per session
+the leading and trailing background segments are dropped, samples are taken at 10 Hz, the
+first 80 % of each session trains and the last 20 % validates. :func:`split_by_session`
+and :func:`split_by_actor` hold out whole sessions or actors instead; :func:`build_split`
+does all of it from a folder of session files.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from hara.errors import HaraInputError
+from hara.features import svm_schema
+from hara.features.store import session_features
+from hara.labels import LabelVocabulary
+from hara.models.base import ProgressCallback
+from hara.models.inputs import (
+    ModelInputs,
+    SvmInputs,
+    check_input_kind,
+    concat_inputs,
+    inputs_from_recording,
+    take_inputs,
+)
+from hara.recording_file import FORMAT_NAME as RECORDING_FORMAT
+from hara.recording_file import read_recording
+
+IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+
+DEFAULT_RATE_HZ = 10.0
+DEFAULT_TRAIN_FRACTION = 0.8
+#: The ways to split: the thesis's per-session time split, whole sessions, whole actors.
+SPLITS: tuple[str, ...] = ("time", "session", "actor")
+
+
+@dataclass(frozen=True)
+class SessionInfo:
+    """One session a dataset draws from.
+
+    Attributes
+    ----------
+    name : str
+        Unique within the dataset (the file stem, made unique).
+    path : str
+        The session (recording) file; empty for a dataset made in memory.
+    actor : str
+        The ``actor`` entry of the recording's metadata, empty when it has none.
+    """
+
+    name: str
+    path: str = ""
+    actor: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """Labeled samples of one or more sessions.
+
+    Attributes
+    ----------
+    vocabulary : LabelVocabulary
+        Shared by all sessions; label ids refer to it.
+    sessions : tuple of SessionInfo
+    session_ids : ndarray of int64, shape (S,)
+        Index into ``sessions`` of each sample.
+    times_s : ndarray, shape (S,)
+        Sample times, seconds from the start of the sample's session.
+    label_ids : ndarray of int64, shape (S,)
+        The true label of each sample.
+    svm684 : ndarray of float32, shape (S, 684), or None
+        The SVM vectors (0 where missing); None computes them from the session files
+        when asked for.
+
+    Samples of one session are kept in time order and sessions follow each other, so that
+    :meth:`runs` finds each session's stretches of consecutive samples.
+    """
+
+    vocabulary: LabelVocabulary
+    sessions: tuple[SessionInfo, ...]
+    session_ids: IntArray
+    times_s: FloatArray
+    label_ids: IntArray
+    svm684: NDArray[np.float32] | None = None
+    _inputs: dict[str, ModelInputs] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        ids = np.asarray(self.session_ids, dtype=np.int64)
+        times = np.asarray(self.times_s, dtype=np.float64)
+        labels = np.asarray(self.label_ids, dtype=np.int64)
+        if not (ids.ndim == times.ndim == labels.ndim == 1) or not (ids.size == times.size == labels.size):
+            raise HaraInputError(f"A dataset needs session_ids, times_s and label_ids of one shape (S,). "
+                                 f"Got {ids.shape}, {times.shape} and {labels.shape} instead.")
+        if ids.size and (ids.min() < 0 or ids.max() >= len(self.sessions)):
+            raise HaraInputError(f"Dataset session_ids must lie in 0..{len(self.sessions) - 1}.")
+        if labels.size and (labels.min() < 0 or labels.max() >= len(self.vocabulary)):
+            raise HaraInputError(f"Dataset label ids must lie in 0..{len(self.vocabulary) - 1} "
+                                 f"(the labels {list(self.vocabulary.names)}).")
+        if self.svm684 is not None:
+            values = np.asarray(self.svm684, dtype=np.float32)
+            if values.shape != (ids.size, len(svm_schema(gaze=True))):
+                raise HaraInputError(f"Dataset svm684 must have shape ({ids.size}, 684). Got {values.shape} instead.")
+            object.__setattr__(self, "svm684", values)
+        object.__setattr__(self, "session_ids", ids)
+        object.__setattr__(self, "times_s", times)
+        object.__setattr__(self, "label_ids", labels)
+
+    def __len__(self) -> int:
+        return int(self.times_s.size)
+
+    # ----------------------------------------------------------------------------------
+    # Views
+
+    @property
+    def session_names(self) -> NDArray[np.str_]:
+        """The session name of each sample, shape (S,)."""
+        names = np.array([s.name for s in self.sessions] or [""])
+        return names[self.session_ids]
+
+    def label_counts(self) -> IntArray:
+        """Samples per label, shape (L,), in vocabulary order."""
+        return np.bincount(self.label_ids, minlength=len(self.vocabulary)).astype(np.int64)
+
+    def runs(self, *, max_gap_s: float | None = None) -> list[IntArray]:
+        """Stretches of consecutive samples of one session, as index arrays in time order.
+
+        A new stretch starts at a new session or, when ``max_gap_s`` is given, after a gap
+        between sample times larger than it (default: 1.5 sample periods of the session).
+        Temporal smoothing and segment metrics work per stretch.
+        """
+        if len(self) == 0:
+            return []
+        order = np.lexsort((self.times_s, self.session_ids))
+        ids, times = self.session_ids[order], self.times_s[order]
+        steps = np.diff(times)
+        if max_gap_s is None:
+            positive = steps[(steps > 0) & (ids[1:] == ids[:-1])]
+            max_gap_s = 1.5 * float(np.median(positive)) if positive.size else np.inf
+        breaks = np.flatnonzero((ids[1:] != ids[:-1]) | (steps > max_gap_s)) + 1
+        return [order[part] for part in np.split(np.arange(order.size), breaks)]
+
+    def describe(self) -> dict[str, Any]:
+        """Plain JSON summary: sample and session counts, samples per label."""
+        counts = self.label_counts()
+        return {
+            "samples": len(self),
+            "sessions": [s.name for s in self.sessions if np.any(self.session_ids == self.sessions.index(s))],
+            "label_counts": {name: int(c) for name, c in zip(self.vocabulary.names, counts, strict=True)},
+        }
+
+    # ----------------------------------------------------------------------------------
+    # Model inputs
+
+    def inputs(self, kind: str) -> ModelInputs:
+        """The model inputs of ``kind`` for every sample, in sample order (computed once, then kept).
+
+        ``svm684`` and ``svm432`` are float32 (S, 684) and (S, 432) matrices
+        (:class:`~hara.models.inputs.SvmInputs`); ``sequence`` is
+        :class:`~hara.features.SequenceInputs` (about 3.5 kB per sample for the thesis scene).
+
+        Raises
+        ------
+        HaraInputError
+            For an unknown kind, or when the inputs must be computed and a session has no file.
+        """
+        check_input_kind(kind)
+        if kind not in self._inputs:
+            self._inputs[kind] = self._compute_inputs(kind)
+        return self._inputs[kind]
+
+    def _compute_inputs(self, kind: str) -> ModelInputs:
+        if kind in ("svm684", "svm432"):
+            if self.svm684 is None:
+                full = self._from_recordings("svm684")
+                assert isinstance(full, SvmInputs)
+                object.__setattr__(self, "svm684", full.values)
+            assert self.svm684 is not None
+            if kind == "svm684":
+                return SvmInputs(self.svm684, svm_schema(gaze=True))
+            columns = svm_schema(gaze=True).indices(svm_schema(gaze=False).columns)
+            return SvmInputs(self.svm684[:, columns], svm_schema(gaze=False))
+        return self._from_recordings(kind)
+
+    def _from_recordings(self, kind: str) -> ModelInputs:
+        """Inputs computed from the session files, one session at a time."""
+        order = np.argsort(self.session_ids, kind="stable")
+        parts: list[ModelInputs] = []
+        for index in np.unique(self.session_ids):
+            session = self.sessions[int(index)]
+            if not session.path:
+                raise HaraInputError(f"The session {session.name!r} has no file to compute {kind!r} inputs from.")
+            rows = order[self.session_ids[order] == index]
+            recording = read_recording(session.path)
+            parts.append(inputs_from_recording(kind, recording, self.times_s[rows]))
+        if not parts:
+            return _empty_inputs(kind)
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(order.size)
+        return take_inputs(concat_inputs(parts), inverse)
+
+    def subset(self, index: npt.ArrayLike) -> Dataset:
+        """The samples ``index`` (integer indices or a boolean mask), with their computed inputs."""
+        rows = np.asarray(index)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows)
+        rows = rows.astype(np.int64)
+        return Dataset(
+            vocabulary=self.vocabulary,
+            sessions=self.sessions,
+            session_ids=self.session_ids[rows],
+            times_s=self.times_s[rows],
+            label_ids=self.label_ids[rows],
+            svm684=None if self.svm684 is None else self.svm684[rows],
+            _inputs={kind: take_inputs(inputs, rows) for kind, inputs in self._inputs.items()
+                     if kind not in ("svm684", "svm432")},
+        )
+
+
+def _empty_inputs(kind: str) -> ModelInputs:
+    if kind == "sequence":
+        raise HaraInputError("The dataset has no samples to compute sequence inputs for.")
+    return SvmInputs(np.zeros((0, 684), dtype=np.float32), svm_schema(gaze=True))
+
+
+@dataclass(frozen=True)
+class DatasetSplit:
+    """Training and validation samples, and how they were split.
+
+    Attributes
+    ----------
+    train, validation : Dataset
+    how : dict
+        Plain JSON: ``{"split": "time", "train_fraction": 0.8, ...}``.
+    """
+
+    train: Dataset
+    validation: Dataset
+    how: dict[str, Any]
+
+
+# --------------------------------------------------------------------------------------
+# Loading
+
+
+def find_sessions(data: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The session files of a folder (every ``*.h5`` that is a hara recording, sorted), or the files given.
+
+    Raises
+    ------
+    HaraInputError
+        When a path does not exist, or no session file is found.
+    """
+    items = [data] if isinstance(data, (str, Path)) else list(data)
+    paths: list[Path] = []
+    for item in items:
+        path = Path(item)
+        if path.is_dir():
+            paths += [p for p in sorted(path.glob("*.h5")) if _is_recording(p)]
+        elif path.is_file():
+            paths.append(path)
+        else:
+            raise HaraInputError(f"{path}: no such file or folder.")
+    if not paths:
+        where = ", ".join(str(i) for i in items)
+        raise HaraInputError(f"{where}: no session files (hara recordings, *.h5) found.")
+    return paths
+
+
+def _is_recording(path: Path) -> bool:
+    try:
+        with h5py.File(path, "r") as root:
+            name = root.attrs.get("format")
+    except OSError:
+        return False
+    return (name.decode() if isinstance(name, bytes) else name) == RECORDING_FORMAT
+
+
+def _session_actor(path: Path) -> str:
+    try:
+        with h5py.File(path, "r") as root:
+            raw = root.attrs.get("metadata_json", "{}")
+        metadata = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+    except (OSError, ValueError):
+        return ""
+    return str(metadata.get("actor", "")) if isinstance(metadata, dict) else ""
+
+
+def _unique_name(stem: str, taken: set[str]) -> str:
+    name, suffix = stem, 2
+    while name in taken:
+        name, suffix = f"{stem}-{suffix}", suffix + 1
+    taken.add(name)
+    return name
+
+
+def trimmed_range(label_ids: npt.ArrayLike, background_id: int) -> slice:
+    """The samples from the first to the last non-background label (leading and trailing background dropped).
+
+    An all-background sequence gives an empty slice.
+    """
+    labels = np.asarray(label_ids)
+    active = np.flatnonzero(labels != background_id)
+    if active.size == 0:
+        return slice(0, 0)
+    return slice(int(active[0]), int(active[-1]) + 1)
+
+
+def load_sessions(
+    paths: Sequence[str | Path],
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    cache_dir: str | Path | None = None,
+    trim: bool = True,
+    progress: ProgressCallback | None = None,
+) -> Dataset:
+    """All samples of labeled session files at ``rate_hz``, with their SVM vectors.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        Session (recording) files.
+    rate_hz : float
+        Samples per second (default 10, the thesis's).
+    cache_dir : path, optional
+        The feature cache (see :func:`hara.features.session_features`); None caches nothing.
+    trim : bool
+        Drop each session's leading and trailing background segments (default True).
+    progress : callable, optional
+        ``progress(done, total)`` after each session.
+
+    Raises
+    ------
+    HaraInputError
+        When a file is not a recording, a session is unlabeled or holds only the
+        background label, or the sessions' label vocabularies differ.
+    """
+    if not paths:
+        raise HaraInputError("No session files given.")
+    vocabulary: LabelVocabulary | None = None
+    first_source = ""
+    taken: set[str] = set()
+    sessions: list[SessionInfo] = []
+    ids, times, labels, values = [], [], [], []
+    for done, item in enumerate(paths, start=1):
+        path = Path(item)
+        features, _ = session_features(path, rate_hz=rate_hz, cache_dir=cache_dir)
+        if not features.labeled:
+            raise HaraInputError(f"{path}: the session has no labels; label it (hara label) before training on it.")
+        if vocabulary is None:
+            vocabulary, first_source = features.vocabulary, str(path)
+        elif features.vocabulary != vocabulary:
+            raise HaraInputError(
+                f"{path}: the session's labels {list(features.vocabulary.names)} (background "
+                f"{features.vocabulary.background!r}) differ from those of {first_source}: "
+                f"{list(vocabulary.names)} (background {vocabulary.background!r})."
+            )
+        keep = trimmed_range(features.label_ids, vocabulary.background_id) if trim else slice(None)
+        count = features.times_s[keep].size
+        if count == 0:
+            raise HaraInputError(f"{path}: the session holds only the background label {vocabulary.background!r}.")
+        ids.append(np.full(count, len(sessions), dtype=np.int64))
+        sessions.append(SessionInfo(name=_unique_name(path.stem, taken), path=str(path), actor=_session_actor(path)))
+        times.append(features.times_s[keep])
+        labels.append(features.label_ids[keep])
+        values.append(features.values[keep])
+        if progress is not None:
+            progress(done, len(paths))
+    assert vocabulary is not None
+    return Dataset(vocabulary=vocabulary, sessions=tuple(sessions), session_ids=np.concatenate(ids),
+                   times_s=np.concatenate(times), label_ids=np.concatenate(labels), svm684=np.concatenate(values))
+
+
+# --------------------------------------------------------------------------------------
+# Splits
+
+
+def _check_fraction(train_fraction: float) -> float:
+    if not 0.0 < float(train_fraction) < 1.0:
+        raise HaraInputError(f"The training fraction must lie between 0 and 1. Got {train_fraction!r} instead.")
+    return float(train_fraction)
+
+
+def split_by_time(dataset: Dataset, *, train_fraction: float = DEFAULT_TRAIN_FRACTION) -> DatasetSplit:
+    """Per session, the first ``train_fraction`` of its samples train, the rest validate (the thesis's split).
+
+    Raises
+    ------
+    HaraInputError
+        When the fraction is not between 0 and 1.
+    """
+    fraction = _check_fraction(train_fraction)
+    train = np.zeros(len(dataset), dtype=bool)
+    for index in np.unique(dataset.session_ids):
+        rows = np.flatnonzero(dataset.session_ids == index)
+        rows = rows[np.argsort(dataset.times_s[rows], kind="stable")]
+        train[rows[: int(round(fraction * rows.size))]] = True
+    return DatasetSplit(dataset.subset(train), dataset.subset(~train),
+                        {"split": "time", "train_fraction": fraction})
+
+
+def split_by_session(
+    dataset: Dataset, *, validation_sessions: Sequence[str] = (), train_fraction: float = DEFAULT_TRAIN_FRACTION
+) -> DatasetSplit:
+    """Whole sessions validate: those named, or else the last ``1 - train_fraction`` of them (at least one).
+
+    Raises
+    ------
+    HaraInputError
+        When a named session is not in the dataset, or there are too few sessions to hold
+        one out.
+    """
+    names = [s.name for s in dataset.sessions]
+    if validation_sessions:
+        for name in validation_sessions:
+            if name not in names:
+                raise HaraInputError(f"Unknown session {name!r}; the sessions are {', '.join(names)}.")
+        held = list(validation_sessions)
+    else:
+        if len(names) < 2:
+            raise HaraInputError(f"A split by session needs at least 2 sessions; the data has {len(names)}.")
+        count = min(len(names) - 1, max(1, int(round((1.0 - _check_fraction(train_fraction)) * len(names)))))
+        held = names[-count:]
+    held_ids = [names.index(n) for n in held]
+    validation = np.isin(dataset.session_ids, held_ids)
+    if validation.all():
+        raise HaraInputError("A split by session must leave at least one session for training.")
+    return DatasetSplit(dataset.subset(~validation), dataset.subset(validation),
+                        {"split": "session", "validation_sessions": held})
+
+
+def split_by_actor(dataset: Dataset, *, validation_actors: Sequence[str] = ()) -> DatasetSplit:
+    """The sessions of some actors validate: those named, or else the last actor in name order.
+
+    Raises
+    ------
+    HaraInputError
+        When a session has no actor in its metadata, a named actor has no session, or
+        there is only one actor.
+    """
+    unnamed = [s.name for s in dataset.sessions if not s.actor]
+    if unnamed:
+        raise HaraInputError(f"A split by actor needs the actor of every session; {unnamed[0]!r} has no "
+                             "'actor' in its metadata.")
+    actors = sorted({s.actor for s in dataset.sessions})
+    if validation_actors:
+        for actor in validation_actors:
+            if actor not in actors:
+                raise HaraInputError(f"Unknown actor {actor!r}; the actors are {', '.join(actors)}.")
+        held = list(validation_actors)
+    else:
+        if len(actors) < 2:
+            raise HaraInputError(f"A split by actor needs at least 2 actors; every session is by {actors[0]!r}.")
+        held = actors[-1:]
+    held_ids = [i for i, s in enumerate(dataset.sessions) if s.actor in held]
+    validation = np.isin(dataset.session_ids, held_ids)
+    if validation.all():
+        raise HaraInputError("A split by actor must leave at least one actor for training.")
+    return DatasetSplit(dataset.subset(~validation), dataset.subset(validation),
+                        {"split": "actor", "validation_actors": held})
+
+
+def split_dataset(
+    dataset: Dataset,
+    *,
+    split: str = "time",
+    train_fraction: float = DEFAULT_TRAIN_FRACTION,
+    validation: Sequence[str] = (),
+) -> DatasetSplit:
+    """One of :data:`SPLITS`; ``validation`` names the held-out sessions or actors.
+
+    Raises
+    ------
+    HaraInputError
+        For an unknown split, or as the split functions.
+    """
+    if split == "time":
+        if validation:
+            raise HaraInputError("The time split holds out the end of every session; it takes no validation names.")
+        return split_by_time(dataset, train_fraction=train_fraction)
+    if split == "session":
+        return split_by_session(dataset, validation_sessions=validation, train_fraction=train_fraction)
+    if split == "actor":
+        return split_by_actor(dataset, validation_actors=validation)
+    raise HaraInputError(f"Unknown split {split!r}; the splits are {', '.join(SPLITS)}.")
+
+
+def build_split(
+    data: str | Path | Sequence[str | Path],
+    *,
+    split: str = "time",
+    train_fraction: float = DEFAULT_TRAIN_FRACTION,
+    validation: Sequence[str] = (),
+    rate_hz: float = DEFAULT_RATE_HZ,
+    cache_dir: str | Path | None = None,
+    progress: ProgressCallback | None = None,
+) -> DatasetSplit:
+    """The protocol from files: :func:`find_sessions`, :func:`load_sessions`, :func:`split_dataset`.
+
+    Raises
+    ------
+    HaraInputError
+        As those functions.
+    """
+    paths = find_sessions(data)
+    dataset = load_sessions(paths, rate_hz=rate_hz, cache_dir=cache_dir, progress=progress)
+    result = split_dataset(dataset, split=split, train_fraction=train_fraction, validation=validation)
+    return DatasetSplit(result.train, result.validation, {**result.how, "rate_hz": rate_hz})
+
+
+__all__ = [
+    "DEFAULT_RATE_HZ", "DEFAULT_TRAIN_FRACTION", "SPLITS", "Dataset", "DatasetSplit", "SessionInfo", "build_split",
+    "find_sessions", "load_sessions", "split_by_actor", "split_by_session", "split_by_time", "split_dataset",
+    "trimmed_range",
+]

@@ -1,0 +1,127 @@
+"""Temporal smoothing of per-frame scores: an HMM over the labels, decoded with Viterbi.
+
+A recognizer scores every sample on its own; activities last seconds, so a label rarely
+changes between two samples 100 ms apart. The smoother treats the labels as a Markov
+chain whose transition probabilities are counted from the training labels (consecutive
+samples of one session, with add-one smoothing), turns each sample's scores into
+per-label log-likelihoods (log probabilities, or a log-softmax of decision values) and
+finds the most likely label sequence of each stretch with the Viterbi algorithm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from hara.errors import HaraInputError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def transition_counts(runs: Sequence[npt.ArrayLike], labels: int) -> IntArray:
+    """Transitions between consecutive labels within each run, shape (L, L): [from, to]."""
+    counts = np.zeros((labels, labels), dtype=np.int64)
+    for run in runs:
+        ids = np.asarray(run, dtype=np.int64)
+        if ids.size > 1:
+            np.add.at(counts, (ids[:-1], ids[1:]), 1)
+    return counts
+
+
+def log_emissions(scores: npt.ArrayLike, *, score_kind: str, temperature: float = 1.0) -> FloatArray:
+    """Per-label log-likelihoods from scores (S, L): log p, or log-softmax(scores / temperature).
+
+    Raises
+    ------
+    HaraInputError
+        For an unknown score kind or a temperature that is not positive.
+    """
+    values = np.asarray(scores, dtype=np.float64)
+    if not temperature > 0:
+        raise HaraInputError(f"The smoothing temperature must be positive. Got {temperature!r} instead.")
+    if score_kind == "probability":
+        return np.log(np.clip(values, 1e-12, None))
+    if score_kind == "decision":
+        scaled = values / temperature
+        scaled = scaled - scaled.max(axis=1, keepdims=True)
+        return scaled - np.log(np.exp(scaled).sum(axis=1, keepdims=True))
+    raise HaraInputError(f"Unknown score kind {score_kind!r}; the kinds are probability, decision.")
+
+
+def viterbi(log_emission: npt.ArrayLike, log_transition: npt.ArrayLike, log_initial: npt.ArrayLike) -> IntArray:
+    """The most likely state sequence, shape (T,).
+
+    Parameters
+    ----------
+    log_emission : array_like, shape (T, L)
+    log_transition : array_like, shape (L, L)
+        ``[from, to]``.
+    log_initial : array_like, shape (L,)
+    """
+    emission = np.asarray(log_emission, dtype=np.float64)
+    transition = np.asarray(log_transition, dtype=np.float64)
+    steps, labels = emission.shape
+    if steps == 0:
+        return np.zeros(0, dtype=np.int64)
+    back = np.empty((steps, labels), dtype=np.int64)
+    score = np.asarray(log_initial, dtype=np.float64) + emission[0]
+    for t in range(1, steps):
+        candidates = score[:, None] + transition  # [from, to]
+        back[t] = np.argmax(candidates, axis=0)
+        score = candidates[back[t], np.arange(labels)] + emission[t]
+    path = np.empty(steps, dtype=np.int64)
+    path[-1] = int(np.argmax(score))
+    for t in range(steps - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
+
+
+@dataclass(frozen=True)
+class HmmSmoother:
+    """Label transitions and start probabilities for :meth:`smooth`.
+
+    Attributes
+    ----------
+    log_transition : ndarray, shape (L, L)
+    log_initial : ndarray, shape (L,)
+    temperature : float
+        Divides decision values before the log-softmax.
+    """
+
+    log_transition: FloatArray
+    log_initial: FloatArray
+    temperature: float = 1.0
+
+    @classmethod
+    def from_runs(cls, runs: Sequence[npt.ArrayLike], labels: int, *, temperature: float = 1.0) -> HmmSmoother:
+        """Count transitions (add-one smoothed) and first labels in training runs.
+
+        Raises
+        ------
+        HaraInputError
+            When there are no runs.
+        """
+        if not runs:
+            raise HaraInputError("Smoothing needs training labels to count transitions in; got no runs.")
+        counts = transition_counts(runs, labels).astype(np.float64) + 1.0
+        transition = counts / counts.sum(axis=1, keepdims=True)
+        first = np.bincount([int(np.asarray(r)[0]) for r in runs if np.asarray(r).size], minlength=labels) + 1.0
+        return cls(np.log(transition), np.log(first / first.sum()), temperature)
+
+    def smooth(self, scores: npt.ArrayLike, *, score_kind: str) -> IntArray:
+        """Smoothed labels of one stretch of consecutive samples, shape (S,)."""
+        return viterbi(log_emissions(scores, score_kind=score_kind, temperature=self.temperature),
+                       self.log_transition, self.log_initial)
+
+    def smooth_runs(self, scores: npt.ArrayLike, runs: Sequence[IntArray], *, score_kind: str) -> IntArray:
+        """Smoothed labels of all samples, each stretch (an index array into ``scores``) decoded on its own."""
+        values = np.asarray(scores, dtype=np.float64)
+        out = np.argmax(values, axis=1).astype(np.int64) if values.shape[0] else np.zeros(0, dtype=np.int64)
+        for run in runs:
+            out[run] = self.smooth(values[run], score_kind=score_kind)
+        return out

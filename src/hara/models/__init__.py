@@ -1,0 +1,52 @@
+"""Recognizers behind one interface (:mod:`hara.models.base`).
+
+==================  ===========  =================================================================
+name                input kind   model
+==================  ===========  =================================================================
+``svm``             svm684       RBF SVC, one-vs-one inside, scores in one-vs-rest shape (thesis 4.1)
+``svm_ovr``         svm684       one-vs-rest wrapper of binary RBF SVCs
+``svm_proba``       svm684       the SVC with per-class sigmoid (Platt) calibration: probabilities
+``svm_nogaze``      svm432       ``svm`` on the vector without gaze (the thesis's baseline)
+``hgb``             svm684       histogram gradient-boosted trees (not in the thesis)
+``lstm_*``          sequence     the LSTMs (issue 7), when torch is installed
+==================  ===========  =================================================================
+
+>>> from hara.models import create, load_model
+>>> model = create("svm").fit(train)            # doctest: +SKIP
+>>> model.save("svm.hara-model")                # doctest: +SKIP
+>>> load_model("svm.hara-model").predict(val)   # doctest: +SKIP
+"""
+
+from hara.models.base import (
+    ModelState,
+    ProgressCallback,
+    Recognizer,
+    TrainingData,
+    available,
+    create,
+    load_model,
+    model_class,
+    model_file_info,
+    predict_from_scores,
+    register,
+    unavailable,
+)
+from hara.models.container import ModelFile, read_model_file, write_model_file
+from hara.models.inputs import (
+    INPUT_KINDS,
+    InputSpec,
+    ModelInputs,
+    SvmInputs,
+    concat_inputs,
+    input_count,
+    input_kind_of,
+    inputs_from_recording,
+    take_inputs,
+)
+
+__all__ = [
+    "INPUT_KINDS", "InputSpec", "ModelFile", "ModelInputs", "ModelState", "ProgressCallback", "Recognizer",
+    "SvmInputs", "TrainingData", "available", "concat_inputs", "create", "input_count", "input_kind_of",
+    "inputs_from_recording", "load_model", "model_class", "model_file_info", "predict_from_scores",
+    "read_model_file", "register", "take_inputs", "unavailable", "write_model_file",
+]

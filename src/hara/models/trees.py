@@ -1,0 +1,223 @@
+"""``hgb``: histogram gradient-boosted trees on the 684 vector (a model the thesis did not try).
+
+scikit-learn's ``HistGradientBoostingClassifier`` with balanced class weights, one tree per
+class and iteration, multinomial loss. As for the SVMs only arrays are kept: every tree's
+nodes (feature, threshold, where missing values go, children, leaf value), flattened into
+one node table, plus the baseline; prediction walks all trees at once with NumPy
+(:func:`tree_raw_predictions`), so a model file holds no code. Scores are class
+probabilities (softmax of the summed leaf values).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from hara.errors import HaraInputError
+from hara.models.base import ModelState, ProgressCallback, Recognizer, register
+from hara.models.container import require_arrays
+from hara.models.inputs import ModelInputs, SvmInputs
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_NODE_ARRAYS = ("feature", "threshold", "missing_left", "left", "right", "is_leaf", "value")
+_TREE_ARRAYS = ("roots", "tree_class", "baseline")
+#: Samples walked together: bounds the (samples x trees) index arrays.
+_BLOCK_SAMPLES = 2048
+
+
+def tree_raw_predictions(
+    x: npt.ArrayLike, nodes: dict[str, NDArray[Any]], roots: IntArray, tree_class: IntArray, baseline: FloatArray
+) -> FloatArray:
+    """Summed leaf values per class, shape (S, K): baseline plus each class's trees.
+
+    A sample goes left where its feature value is ``<=`` the node's threshold, and where it
+    is NaN when the node says so; as scikit-learn's predictor for numeric features.
+    """
+    values = np.asarray(x, dtype=np.float64)
+    feature, threshold = nodes["feature"], nodes["threshold"]
+    missing_left, left, right = nodes["missing_left"], nodes["left"], nodes["right"]
+    is_leaf, leaf_value = nodes["is_leaf"], nodes["value"]
+    classes = baseline.size
+    # Sum tree outputs class by class: a (trees, classes) one-hot matrix.
+    membership = np.zeros((roots.size, classes))
+    membership[np.arange(roots.size), tree_class] = 1.0
+    out = np.empty((values.shape[0], classes))
+    for start in range(0, values.shape[0], _BLOCK_SAMPLES):
+        block = values[start:start + _BLOCK_SAMPLES]
+        rows = np.arange(block.shape[0])[:, None]
+        node = np.broadcast_to(roots, (block.shape[0], roots.size)).copy()
+        active = ~is_leaf[node]
+        while active.any():
+            sample, tree = np.nonzero(active)
+            current = node[sample, tree]
+            x_value = block[rows[sample, 0], feature[current]]
+            go_left = np.where(np.isnan(x_value), missing_left[current], x_value <= threshold[current])
+            node[sample, tree] = np.where(go_left, left[current], right[current])
+            active[sample, tree] = ~is_leaf[node[sample, tree]]
+        out[start:start + block.shape[0]] = leaf_value[node] @ membership
+    out += baseline
+    return out
+
+
+def _softmax(raw: FloatArray) -> FloatArray:
+    shifted = np.exp(raw - raw.max(axis=1, keepdims=True))
+    return shifted / shifted.sum(axis=1, keepdims=True)
+
+
+@register("hgb")
+class HgbRecognizer(Recognizer):
+    """Gradient-boosted trees (``HistGradientBoostingClassifier``) on the 684 vector.
+
+    Parameters
+    ----------
+    max_iter : int
+        Boosting iterations (trees per class), default 100.
+    learning_rate : float
+        Shrinkage, default 0.1.
+    max_leaf_nodes : int
+        Leaves per tree, default 31.
+    min_samples_leaf : int
+        Default 20.
+    l2_regularization : float
+        Default 0.
+    max_features : float
+        Fraction of features each split considers (default 0.5: faster, a little more varied).
+    class_weight : {"balanced", None}
+    random_state : int
+        Seeds the feature subsampling.
+    """
+
+    input_kind = "svm684"
+    score_kind = "probability"
+
+    def __init__(self, *, max_iter: int = 100, learning_rate: float = 0.1, max_leaf_nodes: int = 31,
+                 min_samples_leaf: int = 20, l2_regularization: float = 0.0, max_features: float = 0.5,
+                 class_weight: str | None = "balanced", random_state: int = 0) -> None:
+        self.max_iter = max_iter
+        self.learning_rate = learning_rate
+        self.max_leaf_nodes = max_leaf_nodes
+        self.min_samples_leaf = min_samples_leaf
+        self.l2_regularization = l2_regularization
+        self.max_features = max_features
+        self.class_weight = class_weight
+        self.random_state = random_state
+
+    def _check_params(self) -> None:
+        for name, low in (("max_iter", 1), ("max_leaf_nodes", 2), ("min_samples_leaf", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise HaraInputError(f"The parameter {name} of 'hgb' must be a whole number >= {low}. "
+                                     f"Got {value!r} instead.")
+        if not (isinstance(self.learning_rate, (int, float)) and 0 < self.learning_rate <= 1):
+            raise HaraInputError(f"The parameter learning_rate of 'hgb' must lie in (0, 1]. "
+                                 f"Got {self.learning_rate!r} instead.")
+        if not (isinstance(self.max_features, (int, float)) and 0 < self.max_features <= 1):
+            raise HaraInputError(f"The parameter max_features of 'hgb' must lie in (0, 1]. "
+                                 f"Got {self.max_features!r} instead.")
+        if not (isinstance(self.l2_regularization, (int, float)) and self.l2_regularization >= 0):
+            raise HaraInputError(f"The parameter l2_regularization of 'hgb' must be >= 0. "
+                                 f"Got {self.l2_regularization!r} instead.")
+        if self.class_weight not in ("balanced", None):
+            raise HaraInputError(f"The parameter class_weight of 'hgb' must be 'balanced' or None. "
+                                 f"Got {self.class_weight!r} instead.")
+
+    def _fit(self, inputs: ModelInputs, label_ids: IntArray, *, validation: Any, progress: ProgressCallback | None) -> None:
+        from sklearn.ensemble import HistGradientBoostingClassifier
+
+        assert isinstance(inputs, SvmInputs)
+        if progress is not None:
+            progress(0, 1)
+        estimator = HistGradientBoostingClassifier(
+            max_iter=self.max_iter, learning_rate=self.learning_rate, max_leaf_nodes=self.max_leaf_nodes,
+            min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
+            max_features=self.max_features, class_weight=self.class_weight, early_stopping=False,
+            random_state=self.random_state,
+        ).fit(inputs.values, label_ids)
+        self._restore(_tree_arrays(estimator), source=self.name)
+        if progress is not None:
+            progress(1, 1)
+
+    def _restore(self, arrays: dict[str, NDArray[Any]], *, source: str) -> None:
+        require_arrays(arrays, _NODE_ARRAYS + _TREE_ARRAYS, source=source)
+        nodes = {name: np.asarray(arrays[name]).reshape(-1) for name in _NODE_ARRAYS}
+        count = nodes["feature"].size
+        if any(nodes[name].size != count for name in _NODE_ARRAYS):
+            raise HaraInputError(f"{source}: the tree node arrays differ in length.")
+        nodes["feature"] = nodes["feature"].astype(np.int64)
+        nodes["left"], nodes["right"] = nodes["left"].astype(np.int64), nodes["right"].astype(np.int64)
+        nodes["is_leaf"], nodes["missing_left"] = nodes["is_leaf"].astype(bool), nodes["missing_left"].astype(bool)
+        nodes["threshold"], nodes["value"] = nodes["threshold"].astype(np.float64), nodes["value"].astype(np.float64)
+        roots = np.asarray(arrays["roots"]).reshape(-1).astype(np.int64)
+        tree_class = np.asarray(arrays["tree_class"]).reshape(-1).astype(np.int64)
+        baseline = np.asarray(arrays["baseline"], dtype=np.float64).reshape(-1)
+        classes = self.classes_.size
+        features = len(self.input_spec_.schema) if self.input_spec_.schema is not None else 0
+        inner = ~nodes["is_leaf"]
+        index = np.arange(count)
+        if baseline.size != classes or tree_class.size != roots.size or np.any((tree_class < 0) | (tree_class >= classes)):
+            raise HaraInputError(f"{source}: the trees do not fit the model's {classes} classes.")
+        if np.any((roots < 0) | (roots >= count)):
+            raise HaraInputError(f"{source}: a tree root lies outside the {count} nodes.")
+        # Children always come after their parent, so every walk ends at a leaf.
+        if np.any(inner & ((nodes["left"] <= index) | (nodes["right"] <= index)
+                           | (nodes["left"] >= count) | (nodes["right"] >= count))):
+            raise HaraInputError(f"{source}: the tree nodes link outside their tree or backwards.")
+        if np.any(inner & ((nodes["feature"] < 0) | (nodes["feature"] >= features))):
+            raise HaraInputError(f"{source}: a tree splits on a feature outside the model's {features}.")
+        if not (np.all(np.isfinite(nodes["value"])) and np.all(np.isfinite(baseline))
+                and not np.any(np.isnan(nodes["threshold"][inner]))):
+            raise HaraInputError(f"{source}: the trees hold NaN or infinite values.")
+        self._nodes, self._roots, self._tree_class, self._baseline = nodes, roots, tree_class, baseline
+        self.n_trees_ = int(roots.size)
+
+    def _scores(self, inputs: ModelInputs) -> FloatArray:
+        assert isinstance(inputs, SvmInputs)
+        raw = tree_raw_predictions(inputs.values, self._nodes, self._roots, self._tree_class, self._baseline)
+        if self.classes_.size == 2:  # one tree per iteration: the log-odds of the second class
+            positive = 1.0 / (1.0 + np.exp(-raw[:, 1]))
+            return np.stack([1.0 - positive, positive], axis=1)
+        return _softmax(raw)
+
+    def _get_state(self) -> ModelState:
+        arrays: dict[str, NDArray[Any]] = {name: self._nodes[name] for name in _NODE_ARRAYS}
+        arrays.update(roots=self._roots, tree_class=self._tree_class, baseline=self._baseline)
+        return ModelState(config={"n_trees": self.n_trees_}, arrays=arrays)
+
+    def _set_state(self, state: ModelState, *, source: str) -> None:
+        self._check_params()
+        self._restore(state.arrays, source=source)
+
+
+def _tree_arrays(estimator: Any) -> dict[str, NDArray[Any]]:
+    """One node table for all trees of a fitted HistGradientBoostingClassifier."""
+    parts: dict[str, list[NDArray[Any]]] = {name: [] for name in _NODE_ARRAYS}
+    roots, tree_class = [], []
+    offset = 0
+    binary = estimator.n_trees_per_iteration_ == 1
+    for iteration in estimator._predictors:
+        for k, predictor in enumerate(iteration):
+            nodes = predictor.nodes
+            if np.any(nodes["is_categorical"]):
+                raise AssertionError("categorical splits are not used for the SVM vector")
+            roots.append(offset)
+            tree_class.append(1 if binary else k)
+            parts["feature"].append(nodes["feature_idx"].astype(np.int32))
+            parts["threshold"].append(nodes["num_threshold"].astype(np.float64))
+            parts["missing_left"].append(nodes["missing_go_to_left"].astype(bool))
+            parts["left"].append(nodes["left"].astype(np.int64) + offset)
+            parts["right"].append(nodes["right"].astype(np.int64) + offset)
+            parts["is_leaf"].append(nodes["is_leaf"].astype(bool))
+            parts["value"].append(nodes["value"].astype(np.float64))
+            offset += nodes.size
+    arrays: dict[str, NDArray[Any]] = {name: np.concatenate(chunks) for name, chunks in parts.items()}
+    baseline = np.asarray(estimator._baseline_prediction, dtype=np.float64).reshape(-1)
+    # Binary: one raw value (the second class's log-odds), kept in column 1 of two.
+    arrays["baseline"] = np.array([0.0, baseline[0]]) if binary else baseline
+    arrays["roots"] = np.array(roots, dtype=np.int64)
+    arrays["tree_class"] = np.array(tree_class, dtype=np.int64)
+    return arrays

@@ -1,0 +1,71 @@
+"""HMM smoothing: Viterbi against brute force, transitions, and the effect on flicker."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hara.errors import HaraInputError
+from hara.evaluation.metrics import segment_metrics
+from hara.evaluation.smoothing import HmmSmoother, log_emissions, transition_counts, viterbi
+
+
+def test_viterbi_finds_the_best_path_of_brute_force():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        steps, labels = 5, 3
+        emission = np.log(rng.dirichlet(np.ones(labels), steps))
+        transition = np.log(rng.dirichlet(np.ones(labels), labels))
+        initial = np.log(rng.dirichlet(np.ones(labels)))
+
+        def score(path):
+            return initial[path[0]] + emission[0, path[0]] + sum(
+                transition[a, b] + emission[t + 1, b] for t, (a, b) in enumerate(zip(path[:-1], path[1:])))
+
+        best = max(itertools.product(range(labels), repeat=steps), key=score)
+        assert tuple(viterbi(emission, transition, initial)) == best
+
+
+def test_transition_counts_within_runs_only():
+    counts = transition_counts([np.array([0, 0, 1]), np.array([2, 2])], 3)
+    np.testing.assert_array_equal(counts, [[1, 1, 0], [0, 0, 0], [0, 0, 1]])
+
+
+def test_log_emissions_of_both_score_kinds():
+    probabilities = np.array([[0.7, 0.2, 0.1]])
+    np.testing.assert_allclose(log_emissions(probabilities, score_kind="probability"), np.log(probabilities))
+    decision = np.array([[7.3, 5.1, 2.0]])
+    out = log_emissions(decision, score_kind="decision")
+    np.testing.assert_allclose(np.exp(out).sum(), 1.0)
+    assert np.argmax(out) == 0
+    with pytest.raises(HaraInputError, match="Unknown score kind 'votes'"):
+        log_emissions(decision, score_kind="votes")
+    with pytest.raises(HaraInputError, match="temperature must be positive"):
+        log_emissions(decision, score_kind="decision", temperature=0)
+
+
+def test_smoothing_removes_flicker_and_keeps_long_segments():
+    rng = np.random.default_rng(1)
+    true = np.repeat([0, 1, 2, 1, 0], 40)
+    training = [np.repeat(rng.integers(0, 3, 30), 30) for _ in range(5)]
+    smoother = HmmSmoother.from_runs(training, 3)
+    scores = np.full((true.size, 3), 0.1)
+    scores[np.arange(true.size), true] = 0.8
+    flicker = rng.random(true.size) < 0.15  # a wrong label now and then
+    wrong = (true + 1) % 3
+    scores[flicker] = 0.1
+    scores[flicker, wrong[flicker]] = 0.8
+    raw = np.argmax(scores, axis=1)
+    smoothed = smoother.smooth(scores, score_kind="probability")
+    assert np.mean(smoothed == true) > np.mean(raw == true)
+    assert segment_metrics([true], [smoothed], background_id=0).edit > segment_metrics([true], [raw], background_id=0).edit
+    runs = [np.arange(0, 100), np.arange(100, 200)]
+    np.testing.assert_array_equal(smoother.smooth_runs(scores, runs, score_kind="probability")[:100],
+                                  smoother.smooth(scores[:100], score_kind="probability"))
+
+
+def test_smoother_needs_runs():
+    with pytest.raises(HaraInputError, match="needs training labels"):
+        HmmSmoother.from_runs([], 3)

@@ -1,0 +1,175 @@
+"""The LSTM recognizers behind the recognizer interface: fit, scores, files, registry."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="the LSTM recognizers need torch")
+
+from lstm_fixtures import ArrayData, gappy_recording, separable_data  # noqa: E402
+from numpy.testing import assert_allclose, assert_array_equal  # noqa: E402
+
+from hara.errors import HaraInputError  # noqa: E402
+from hara.labels import LabelVocabulary  # noqa: E402
+from hara.models import available, create, load_model  # noqa: E402
+from hara.models.inputs import take_inputs  # noqa: E402
+from hara.models.lstm import LstmRecognizer  # noqa: E402
+from hara.models.lstm_structural import StructuralLstmRecognizer  # noqa: E402
+from hara.models.torch_training import IMPROVED_CONFIG  # noqa: E402
+
+NAMES = ("lstm", "lstm_improved", "lstm_structural", "lstm_structural_improved")
+FAST = {"max_epochs": 3, "progress_bar": False, "device": "cpu", "threads": 1}
+
+
+@pytest.fixture(scope="module")
+def data():
+    from hara.sim import simulate_session
+
+    return separable_data(gappy_recording(simulate_session(duration_s=12.0, seed=4)), samples=500)
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    return {name: create(name, seed=1, **FAST).fit(data) for name in NAMES}
+
+
+def test_registered_by_name_with_both_configurations():
+    assert set(NAMES) <= set(available())
+    assert create("lstm").input_kind == "sequence" == create("lstm_structural").input_kind
+    assert create("lstm")._resolved_config().name == "thesis"
+    assert create("lstm", config="improved")._resolved_config().name == "improved"
+    assert create("lstm_structural_improved")._resolved_config().name == "improved"
+    assert isinstance(create("lstm_structural_improved"), StructuralLstmRecognizer)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fit_scores_and_model_file(name, data, fitted, tmp_path):
+    model = fitted[name]
+    scores = model.scores(data)
+    assert scores.shape == (len(data), len(data.vocabulary))
+    assert_allclose(scores.sum(axis=1), 1.0, rtol=1e-9)
+    assert np.all(scores[:, 3:] == 0)  # labels never trained on score 0
+    assert_array_equal(model.predict(data), scores.argmax(axis=1))
+    history = model.training_["history"]
+    assert len(history["val_loss"]) == model.training_["epochs"] <= 3
+    assert model.training_["n_fit"] + model.training_["n_early_stopping"] == len(data)
+    path = tmp_path / "model.hara-model"
+    model.save(path)
+    loaded = load_model(path)
+    assert type(loaded) is type(model)
+    assert_array_equal(loaded.scores(data), scores)
+    assert loaded.history_.val_loss == history["val_loss"]
+
+
+def test_networks_learn_a_separable_problem(data):
+    for name in ("lstm_improved", "lstm_structural_improved"):
+        config = {**IMPROVED_CONFIG.to_dict(), "batch_size": 32}
+        model = create(name, config=config, seed=0, max_epochs=5, progress_bar=False, device="cpu",
+                       threads=1).fit(data)
+        accuracy = np.mean(model.predict(data) == data.label_ids)
+        assert accuracy > 0.8, name
+
+
+def test_output_follows_the_vocabulary_not_eight_classes(data):
+    vocabulary = LabelVocabulary(("idle", "left", "middle", "right", "up"), background="idle")
+    labels = data.label_ids + 1  # ids 1..3 of 5 labels
+    model = create("lstm_structural", seed=0, **FAST).fit(ArrayData(data.inputs("sequence"), labels, vocabulary))
+    assert model.network_.dense.out_features == 3
+    assert model.scores(ArrayData(data.inputs("sequence"), labels, vocabulary)).shape == (len(data), 5)
+
+
+def test_same_seed_same_model(data):
+    first = create("lstm_structural_improved", seed=5, **FAST).fit(data)
+    second = create("lstm_structural_improved", seed=5, **FAST).fit(data)
+    assert_array_equal(first.scores(data), second.scores(data))
+    other = create("lstm_structural_improved", seed=6, **FAST).fit(data)
+    assert not np.array_equal(first.scores(data), other.scores(data))
+
+
+def test_stop_on_validation_uses_the_given_data(data):
+    inputs = data.inputs("sequence")
+    train = ArrayData(take_inputs(inputs, np.arange(400)), data.label_ids[:400], data.vocabulary)
+    val = ArrayData(take_inputs(inputs, np.arange(400, 500)), data.label_ids[400:], data.vocabulary)
+    model = create("lstm", seed=0, stop_on="validation", **FAST).fit(train, validation=val)
+    assert model.training_["n_fit"] == 400 and model.training_["n_early_stopping"] == 100
+    with pytest.raises(HaraInputError, match="stop_on='validation' needs validation data"):
+        create("lstm", stop_on="validation", **FAST).fit(train)
+
+
+def test_progress_callback_and_learning_curves(data, tmp_path):
+    calls = []
+    png = tmp_path / "curves.png"
+    create("lstm", seed=0, curves=str(png), **FAST).fit(data, progress=lambda done, total: calls.append((done, total)))
+    assert [done for done, _ in calls] == list(range(1, len(calls) + 1)) and calls[0][1] == 3
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(("params", "match"), [
+    ({"config": "best"}, "Unknown LSTM configuration 'best'"),
+    ({"seed": 1.5}, "The seed of 'lstm' must be a whole number. Got 1.5 instead"),
+    ({"stop_on": "never"}, "stop_on of 'lstm' must be one of holdout, validation. Got 'never' instead"),
+    ({"config": {"batch_size": -2}}, "batch_size must be a whole number >= 1, not -2"),
+])
+def test_bad_parameters_are_refused(params, match, data):
+    with pytest.raises(HaraInputError, match=match):
+        LstmRecognizer(**params).fit(data)
+
+
+def test_tampered_or_mismatched_weights_are_refused(fitted, tmp_path):
+    path = tmp_path / "model.hara-model"
+    fitted["lstm"].save(path)
+    # Rewrite the file with another model's weights and valid checksums: refused on shape.
+    from hara.models.container import read_model_file, write_model_file
+
+    contents = read_model_file(path)
+    contents.blobs["weights"] = read_weights(fitted["lstm_improved"], tmp_path)
+    write_model_file(path, contents, force=True)
+    with pytest.raises(HaraInputError, match="the network weights do not fit the network"):
+        load_model(path)
+    contents.blobs.pop("weights")
+    write_model_file(path, contents, force=True)
+    with pytest.raises(HaraInputError, match="lacks the network weights"):
+        load_model(path)
+
+
+def read_weights(model, tmp_path):
+    path = tmp_path / "other.hara-model"
+    model.save(path, force=True)
+    with zipfile.ZipFile(path) as archive:
+        config = json.loads(archive.read("config.json"))
+        assert config["state"]["lstm_config"]["name"] == "improved"
+        return archive.read("blobs/weights")
+
+
+def test_inputs_of_another_scene_are_refused(fitted, data):
+    import dataclasses
+
+    inputs = data.inputs("sequence")
+    other = dataclasses.replace(inputs, object_names=("a",) * len(inputs.object_names))
+    with pytest.raises(HaraInputError, match="trained on a scene with the objects"):
+        fitted["lstm_structural"].scores(other)
+
+
+def test_history_survives_a_replaced_training_dict(fitted, data, tmp_path):
+    model = fitted["lstm_structural"]
+    model.training_ = {"data": ["elsewhere"]}  # as `hara train` does after fit
+    path = tmp_path / "model.hara-model"
+    model.save(path)
+    loaded = load_model(path)
+    assert loaded.history_.val_loss == model.history_.val_loss and loaded.history_.epochs >= 1
+    assert loaded.plot_learning_curves(tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_trains_on_a_dataset_of_session_files(sim_dir):
+    """End to end through the recognition datasets: hara train's path for an LSTM."""
+    from hara.evaluation.datasets import build_split
+
+    split = build_split(sim_dir)
+    model = create("lstm_structural_improved", seed=0, **FAST).fit(split.train, validation=split.validation)
+    scores = model.scores(split.validation)
+    assert scores.shape == (len(split.validation), len(split.validation.vocabulary))
+    assert model.training_["n_fit"] + model.training_["n_early_stopping"] == len(split.train)
