@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from hara_testing import make_recording
 
 from hara.recording import Recording
+from hara_testing import make_recording
 
 
 @pytest.fixture

@@ -7,11 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from hara_testing import make_recording
 from hara import __version__
 from hara.cli import app, main
 from hara.recording import GazeStream, Recording
 from hara.recording_file import write_recording
+from hara_testing import make_recording
 
 
 def run(capsys, *args):

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.recording import GazeStream, Recording, align_gaze
 from hara.scene import default_scene
+from hara_testing import make_recording
 
 
 def _reference_alignment(times, frame_times, values, max_gap):

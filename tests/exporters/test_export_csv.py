@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.exporters import write_csv_folder
@@ -14,6 +13,7 @@ from hara.labels import Segments, read_labels_csv
 from hara.recording import Recording
 from hara.recording_file import write_recording
 from hara.scene import load_scene
+from hara_testing import make_recording
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.exporters import write_ros1_bag, write_ros2_bag
@@ -15,6 +14,7 @@ from hara.exporters.ros_messages import joint_frame, object_frame, ros_name
 from hara.labels import Segments
 from hara.recording import Recording
 from hara.recording_file import write_recording
+from hara_testing import make_recording
 
 
 @pytest.fixture(scope="module")

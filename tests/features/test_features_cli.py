@@ -10,13 +10,13 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import hara.features.store as store
-from hara_testing import make_recording
 from hara.cli import main
 from hara.errors import HaraInputError
 from hara.features import svm_features, svm_schema, uniform_sample_times
 from hara.features.store import cache_path, read_feature_file, session_features
 from hara.labels import Segments
 from hara.recording_file import read_recording, write_labels, write_recording
+from hara_testing import make_recording
 
 
 def _umask():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from io_test_files import lab_scene_yaml, random_quaternions, write_motive_csv
 
-from hara_testing import make_recording
 from hara.cli import main
 from hara.recording_file import read_recording, write_recording
+from hara_testing import make_recording
 
 
 def run(capsys, *args):

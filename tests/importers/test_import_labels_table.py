@@ -7,10 +7,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.importers import import_labels
 from hara.labels import LabelVocabulary
+from hara_testing import make_recording
 
 
 @pytest.fixture

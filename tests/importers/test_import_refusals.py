@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from io_test_files import random_quaternions, write_motive_csv
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.exporters import export_session, write_ros2_bag
 from hara.exporters.rosbag import predicted_segments
@@ -27,6 +26,7 @@ from hara.importers.bodies import SourceBody, convert_up_axis, mapping_from_dict
 from hara.labels import LabelVocabulary
 from hara.recording import GazeStream, Recording
 from hara.scene import parse_scene
+from hara_testing import make_recording
 
 SCENE = parse_scene({"objects": {3: {"name": "cup", "size": [0.1, 0.1, 0.1]}}, "skeleton": {}}, source="s.yaml")
 

@@ -8,12 +8,12 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.exporters import write_ros1_bag, write_ros2_bag
 from hara.importers import import_rosbag, load_bag_map
 from hara.importers.rosbag import bag_topics
 from hara.recording import Recording
+from hara_testing import make_recording
 
 BAG_MAP = """\
 world_frame: world

@@ -7,11 +7,11 @@ import pytest
 from io_test_files import random_quaternions
 from scipy.spatial.transform import Rotation, Slerp
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.importers import save_session
 from hara.importers.session import check_frame_times, poses_at_times
 from hara.recording_file import read_recording
+from hara_testing import make_recording
 
 
 def _slow_poses_at(times, poses, query, max_gap):

@@ -8,10 +8,10 @@ from matplotlib.image import imread
 from viz_fixtures import make_predictions, rrd_row_counts
 
 import hara.cli.view  # noqa: F401  (adds the commands to the app, as hara.cli does)
-from hara_testing import make_recording
 from hara.cli import main
 from hara.predictions import write_predictions
 from hara.recording_file import write_recording
+from hara_testing import make_recording
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from viz_fixtures import make_predictions
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.predictions import (
@@ -20,6 +19,7 @@ from hara.predictions import (
     read_predictions,
     write_predictions,
 )
+from hara_testing import make_recording
 
 
 @pytest.fixture

@@ -9,7 +9,6 @@ import pytest
 import rerun as rr
 from viz_fixtures import make_predictions, rrd_column, rrd_row_counts
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.recording import GazeStream
@@ -24,6 +23,7 @@ from hara.viz.rerun_session import (
     new_stream,
     save_session_rrd,
 )
+from hara_testing import make_recording
 
 
 @pytest.fixture(scope="module")

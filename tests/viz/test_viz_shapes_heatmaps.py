@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.geometry import box_corners
 from hara.scene import Skeleton, default_scene
@@ -19,6 +18,7 @@ from hara.viz.heatmaps import (
     surface_grid,
 )
 from hara.viz.shapes import bone_pairs, bone_segments, box_face_polygons, cylinder_polygons, gaze_segments
+from hara_testing import make_recording
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 

@@ -9,7 +9,6 @@ import pytest
 from matplotlib.image import imread
 from viz_fixtures import make_predictions
 
-from hara_testing import make_recording
 from hara.errors import HaraInputError
 from hara.labels import Segments
 from hara.viz.snapshot import (
@@ -20,6 +19,7 @@ from hara.viz.snapshot import (
     save_snapshot,
     segment_runs,
 )
+from hara_testing import make_recording
 
 
 @pytest.fixture(scope="module")
