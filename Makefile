@@ -17,9 +17,12 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
 	@touch $(STAMP)
 
+# Until `hara demo` (recognition) is finished: simulate, summarize, compute features, draw a moment.
 demo: $(STAMP)
 	$(BIN)/hara simulate --minutes 6 --sessions 2 --seed 1 --out $(DEMO_DIR) --force
 	$(BIN)/hara info $(DEMO_DIR)/session_000.h5
+	$(BIN)/hara features $(DEMO_DIR)/session_000.h5 $(DEMO_DIR)/session_001.h5 --out $(DEMO_DIR)/features.h5 --force
+	$(BIN)/hara snapshot $(DEMO_DIR)/session_000.h5 --time 60 --window 4 --out $(DEMO_DIR)/snapshot_60s.png --force
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
