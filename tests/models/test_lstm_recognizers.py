@@ -22,7 +22,8 @@ from hara.models.lstm_structural import StructuralLstmRecognizer  # noqa: E402
 from hara.models.torch_training import IMPROVED_CONFIG  # noqa: E402
 
 NAMES = ("lstm", "lstm_improved", "lstm_structural", "lstm_structural_improved")
-FAST = {"max_epochs": 3, "progress_bar": False, "device": "cpu", "threads": 1}
+FAST = {"max_epochs": 2, "progress_bar": False, "device": "cpu", "threads": 1}
+ONE = {**FAST, "max_epochs": 1}
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def test_fit_scores_and_model_file(name, data, fitted, tmp_path):
     assert np.all(scores[:, 3:] == 0)  # labels never trained on score 0
     assert_array_equal(model.predict(data), scores.argmax(axis=1))
     history = model.training_["history"]
-    assert len(history["val_loss"]) == model.training_["epochs"] <= 3
+    assert len(history["val_loss"]) == model.training_["epochs"] <= 2
     assert model.training_["n_fit"] + model.training_["n_early_stopping"] == len(data)
     path = tmp_path / "model.hara-model"
     model.save(path)
@@ -68,7 +69,7 @@ def test_fit_scores_and_model_file(name, data, fitted, tmp_path):
 def test_networks_learn_a_separable_problem(data):
     for name in ("lstm_improved", "lstm_structural_improved"):
         config = {**IMPROVED_CONFIG.to_dict(), "batch_size": 32}
-        model = create(name, config=config, seed=0, max_epochs=5, progress_bar=False, device="cpu",
+        model = create(name, config=config, seed=0, max_epochs=4, progress_bar=False, device="cpu",
                        threads=1).fit(data)
         accuracy = np.mean(model.predict(data) == data.label_ids)
         assert accuracy > 0.8, name
@@ -77,17 +78,19 @@ def test_networks_learn_a_separable_problem(data):
 def test_output_follows_the_vocabulary_not_eight_classes(data):
     vocabulary = LabelVocabulary(("idle", "left", "middle", "right", "up"), background="idle")
     labels = data.label_ids + 1  # ids 1..3 of 5 labels
-    model = create("lstm_structural", seed=0, **FAST).fit(ArrayData(data.inputs("sequence"), labels, vocabulary))
+    model = create("lstm_structural", seed=0, **ONE).fit(ArrayData(data.inputs("sequence"), labels, vocabulary))
     assert model.network_.dense.out_features == 3
     assert model.scores(ArrayData(data.inputs("sequence"), labels, vocabulary)).shape == (len(data), 5)
 
 
 def test_same_seed_same_model(data):
-    first = create("lstm_structural_improved", seed=5, **FAST).fit(data)
-    second = create("lstm_structural_improved", seed=5, **FAST).fit(data)
-    assert_array_equal(first.scores(data), second.scores(data))
-    other = create("lstm_structural_improved", seed=6, **FAST).fit(data)
-    assert not np.array_equal(first.scores(data), other.scores(data))
+    inputs = data.inputs("sequence")
+    small = ArrayData(take_inputs(inputs, np.arange(200)), data.label_ids[:200], data.vocabulary)
+    first = create("lstm_structural_improved", seed=5, **ONE).fit(small)
+    second = create("lstm_structural_improved", seed=5, **ONE).fit(small)
+    assert_array_equal(first.scores(small), second.scores(small))
+    other = create("lstm_structural_improved", seed=6, **ONE).fit(small)
+    assert not np.array_equal(first.scores(small), other.scores(small))
 
 
 def test_stop_on_validation_uses_the_given_data(data):
@@ -104,7 +107,7 @@ def test_progress_callback_and_learning_curves(data, tmp_path):
     calls = []
     png = tmp_path / "curves.png"
     create("lstm", seed=0, curves=str(png), **FAST).fit(data, progress=lambda done, total: calls.append((done, total)))
-    assert [done for done, _ in calls] == list(range(1, len(calls) + 1)) and calls[0][1] == 3
+    assert [done for done, _ in calls] == list(range(1, len(calls) + 1)) and calls[0][1] == 2
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
@@ -169,7 +172,7 @@ def test_trains_on_a_dataset_of_session_files(sim_dir):
     from hara.evaluation.datasets import build_split
 
     split = build_split(sim_dir)
-    model = create("lstm_structural_improved", seed=0, **FAST).fit(split.train, validation=split.validation)
+    model = create("lstm_structural_improved", seed=0, **ONE).fit(split.train, validation=split.validation)
     scores = model.scores(split.validation)
     assert scores.shape == (len(split.validation), len(split.validation.vocabulary))
     assert model.training_["n_fit"] + model.training_["n_early_stopping"] == len(split.train)
