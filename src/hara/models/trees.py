@@ -1,6 +1,6 @@
 """``hgb``: histogram gradient-boosted trees on the 684 vector (a model the thesis did not try).
 
-scikit-learn's ``HistGradientBoostingClassifier`` with balanced class weights, one tree per
+scikit-learn's ``HistGradientBoostingClassifier`` (unweighted by default), one tree per
 class and iteration, multinomial loss. As for the SVMs only arrays are kept: every tree's
 nodes (feature, threshold, where missing values go, children, leaf value), flattened into
 one node table, plus the baseline; prediction walks all trees at once with NumPy
@@ -87,9 +87,15 @@ class HgbRecognizer(Recognizer):
         Default 0.
     max_features : float
         Fraction of features each split considers (default 0.5: faster, a little more varied).
-    class_weight : {"balanced", None}
+    class_weight : {None, "balanced"}
+        None by default: with any sample weights, scikit-learn 1.9 bins every feature with
+        weighted percentiles, which takes minutes on the 684 columns; the trees cope with the
+        label imbalance well enough unweighted (see the demo's per-class F1).
     random_state : int
         Seeds the feature subsampling.
+    threads : int, optional
+        OpenMP threads while training (default: all cores). 1 is quicker on a machine that
+        other work keeps busy, where threads wait for each other at every split.
     """
 
     input_kind = "svm684"
@@ -97,7 +103,7 @@ class HgbRecognizer(Recognizer):
 
     def __init__(self, *, max_iter: int = 100, learning_rate: float = 0.1, max_leaf_nodes: int = 31,
                  min_samples_leaf: int = 20, l2_regularization: float = 0.0, max_features: float = 0.5,
-                 class_weight: str | None = "balanced", random_state: int = 0) -> None:
+                 class_weight: str | None = None, random_state: int = 0, threads: int | None = None) -> None:
         self.max_iter = max_iter
         self.learning_rate = learning_rate
         self.max_leaf_nodes = max_leaf_nodes
@@ -106,6 +112,7 @@ class HgbRecognizer(Recognizer):
         self.max_features = max_features
         self.class_weight = class_weight
         self.random_state = random_state
+        self.threads = threads
 
     def _check_params(self) -> None:
         for name, low in (("max_iter", 1), ("max_leaf_nodes", 2), ("min_samples_leaf", 1)):
@@ -122,22 +129,28 @@ class HgbRecognizer(Recognizer):
         if not (isinstance(self.l2_regularization, (int, float)) and self.l2_regularization >= 0):
             raise HaraInputError(f"The parameter l2_regularization of 'hgb' must be >= 0. "
                                  f"Got {self.l2_regularization!r} instead.")
+        if self.threads is not None and (isinstance(self.threads, bool) or not isinstance(self.threads, int)
+                                         or self.threads < 1):
+            raise HaraInputError(f"The parameter threads of 'hgb' must be a whole number >= 1 or None. "
+                                 f"Got {self.threads!r} instead.")
         if self.class_weight not in ("balanced", None):
             raise HaraInputError(f"The parameter class_weight of 'hgb' must be 'balanced' or None. "
                                  f"Got {self.class_weight!r} instead.")
 
     def _fit(self, inputs: ModelInputs, label_ids: IntArray, *, validation: Any, progress: ProgressCallback | None) -> None:
         from sklearn.ensemble import HistGradientBoostingClassifier
+        from threadpoolctl import threadpool_limits
 
         assert isinstance(inputs, SvmInputs)
         if progress is not None:
             progress(0, 1)
-        estimator = HistGradientBoostingClassifier(
-            max_iter=self.max_iter, learning_rate=self.learning_rate, max_leaf_nodes=self.max_leaf_nodes,
-            min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
-            max_features=self.max_features, class_weight=self.class_weight, early_stopping=False,
-            random_state=self.random_state,
-        ).fit(inputs.values, label_ids)
+        with threadpool_limits(self.threads, user_api="openmp"):
+            estimator = HistGradientBoostingClassifier(
+                max_iter=self.max_iter, learning_rate=self.learning_rate, max_leaf_nodes=self.max_leaf_nodes,
+                min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
+                max_features=self.max_features, class_weight=self.class_weight, early_stopping=False,
+                random_state=self.random_state,
+            ).fit(inputs.values, label_ids)
         self._restore(_tree_arrays(estimator), source=self.name)
         if progress is not None:
             progress(1, 1)
