@@ -57,6 +57,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=2, help="epochs timed per model; the fastest is reported")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--models", nargs="+", default=["lstm", "lstm_structural"], choices=["lstm", "lstm_structural"])
     args = parser.parse_args()
     classes = 8
     train = random_batch(args.samples, seed=0)
@@ -67,7 +68,7 @@ def main() -> None:
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{args.threads} threads, device {device}, {args.samples} sequences, batch 512")
     print(f"{'model':18s} {'config':9s} {'epoch_s':>8s} {'cpu_s':>8s}")
-    for model in ("lstm", "lstm_structural"):
+    for model in args.models:
         for base in (THESIS_CONFIG, IMPROVED_CONFIG):
             config = LstmConfig(**{**base.to_dict(), "max_epochs": args.epochs, "patience": args.epochs,
                                    "threads": args.threads})

@@ -161,3 +161,11 @@ def test_segment_metrics_refuse_unequal_stretches():
         segment_metrics([[0, 1]], [[0, 1], [1]])
     with pytest.raises(HaraInputError, match="2 true and 1 predicted labels"):
         segment_metrics([[0, 1]], [[0]])
+
+
+def test_labels_that_occur_nowhere_have_no_score_in_json():
+    from hara.labels import LabelVocabulary
+
+    data = frame_metrics([0, 1, 1], [0, 1, 2], 4).to_dict(LabelVocabulary(("a", "b", "c", "d"), "a"))
+    assert data["per_class_f1"] == {"a": 1.0, "b": pytest.approx(2 / 3), "c": 0.0, "d": None}
+    assert data["macro_f1"] == pytest.approx((1 + 2 / 3 + 0) / 3)

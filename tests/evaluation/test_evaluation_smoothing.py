@@ -20,9 +20,9 @@ def test_viterbi_finds_the_best_path_of_brute_force():
         transition = np.log(rng.dirichlet(np.ones(labels), labels))
         initial = np.log(rng.dirichlet(np.ones(labels)))
 
-        def score(path):
+        def score(path, emission=emission, transition=transition, initial=initial):
             return initial[path[0]] + emission[0, path[0]] + sum(
-                transition[a, b] + emission[t + 1, b] for t, (a, b) in enumerate(zip(path[:-1], path[1:])))
+                transition[a, b] + emission[t + 1, b] for t, (a, b) in enumerate(zip(path[:-1], path[1:], strict=True)))
 
         best = max(itertools.product(range(labels), repeat=steps), key=score)
         assert tuple(viterbi(emission, transition, initial)) == best

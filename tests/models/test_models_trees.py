@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.ensemble import HistGradientBoostingClassifier as _Hgb
+from threadpoolctl import threadpool_limits
 
 from hara.errors import HaraInputError
 from hara.evaluation.datasets import Dataset, SessionInfo
@@ -13,6 +14,14 @@ from hara.models import create, load_model, read_model_file, write_model_file
 from hara.models.trees import _tree_arrays, tree_raw_predictions
 
 SMALL = {"max_iter": 8, "max_leaf_nodes": 8, "threads": 1}
+
+
+class HistGradientBoostingClassifier(_Hgb):
+    """The reference, on one OpenMP thread (quicker on a busy test machine)."""
+
+    def fit(self, x, y):
+        with threadpool_limits(1, user_api="openmp"):
+            return super().fit(x, y)
 
 
 def test_tree_walk_matches_scikit_learn_with_missing_values():

@@ -348,7 +348,7 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
 @click.option("--seeds", type=click.IntRange(min=1), default=1, show_default=True,
               help="Simulate and evaluate this many datasets (seeds 1..N) and report mean and standard deviation.")
 @click.option("--minutes", type=click.FloatRange(min=2.0), default=None,
-              help="Minutes of simulated activity per seed [default: 30].")
+              help="Minutes of simulated activity per seed [default: 20].")
 @click.option("--sessions", type=click.IntRange(min=1), default=None, help="Sessions per seed [default: 4].")
 @click.option("--models", default=None, help="Comma-separated models [default: svm,svm_nogaze,hgb].")
 @_json_option

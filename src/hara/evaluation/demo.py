@@ -26,7 +26,7 @@ from hara.evaluation.report import write_evaluation_report
 from hara.models.base import create
 
 DEFAULT_MODELS: tuple[str, ...] = ("svm", "svm_nogaze", "hgb")
-DEFAULT_MINUTES = 30.0
+DEFAULT_MINUTES = 20.0
 DEFAULT_SESSIONS = 4
 
 #: ``progress(message, done, total)``.
@@ -60,7 +60,8 @@ class DemoOutcome:
         for model, entry in recognition.items():
             spread = f" ± {entry['macro_f1_std']:.3f}" if len(seeds) > 1 else ""
             smoothed = entry.get("smoothed", {}).get("macro_f1")
-            cells = " | ".join(f"{entry['per_class_f1'][n]:.2f}" for n in names)
+            cells = " | ".join("—" if entry["per_class_f1"][n] is None else f"{entry['per_class_f1'][n]:.2f}"
+                               for n in names)
             lines.append(f"| {model} | {entry['macro_f1']:.3f}{spread} | "
                          f"{'—' if smoothed is None else f'{smoothed:.3f}'} | {cells} | {entry['fit_s']:.1f} |")
         return "\n".join(lines)
@@ -75,6 +76,12 @@ def _simulate(folder: Path, *, minutes: float, sessions: int, seed: int) -> None
         write_recording(folder / f"session_{index:03d}.h5", recording, force=True)
 
 
+def _mean_of(values: Sequence[float | None], reduce: Callable[[Any], Any]) -> float | None:
+    """``reduce`` over the seeds where the label had a score; None where it had none."""
+    known = [v for v in values if v is not None]
+    return float(reduce(known)) if known else None
+
+
 def _mean_entry(entries: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Mean over seeds of one model's results, with the standard deviation of the macro F1."""
     first = entries[0]
@@ -82,8 +89,9 @@ def _mean_entry(entries: Sequence[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "macro_f1": float(macro.mean()),
         "macro_f1_std": float(macro.std()),
-        "per_class_f1": {k: float(np.mean([e["per_class_f1"][k] for e in entries])) for k in first["per_class_f1"]},
-        "per_class_f1_std": {k: float(np.std([e["per_class_f1"][k] for e in entries])) for k in first["per_class_f1"]},
+        "per_class_f1": {k: _mean_of([e["per_class_f1"][k] for e in entries], np.mean) for k in first["per_class_f1"]},
+        "per_class_f1_std": {k: _mean_of([e["per_class_f1"][k] for e in entries], np.std)
+                             for k in first["per_class_f1"]},
         "accuracy": float(np.mean([e["accuracy"] for e in entries])),
         "n_train": int(round(np.mean([e["n_train"] for e in entries]))),
         "n_val": int(round(np.mean([e["n_val"] for e in entries]))),

@@ -7,12 +7,13 @@ table:
 
 ``precomputed`` (default)
     Per fold the squared distances between all training samples, and from the held-out
-    samples to them, are computed once with BLAS; per gamma the RBF kernel matrix is
-    ``exp(-gamma D)`` and libsvm trains on it (``SVC(kernel="precomputed")``) for every C,
-    so no kernel value is computed twice and libsvm's solver only looks values up. The
-    fits of one gamma run in parallel threads (libsvm releases the GIL) sharing the one
-    matrix. Memory: about 16 bytes x (training fold size)^2, 15 GB for the thesis's 30,000
-    samples per fold.
+    samples to them, are computed once with BLAS; the RBF kernel matrix ``exp(-gamma D)``
+    of the smallest gamma follows, and each larger gamma's is a power of the previous one
+    (its square, for the thesis's factor of 2). libsvm trains on it
+    (``SVC(kernel="precomputed")``) for every C, so no kernel value is computed twice and
+    libsvm's solver only looks values up. The fits of one gamma run in parallel threads
+    (libsvm releases the GIL) sharing the one matrix. Memory: about 12 bytes x (training
+    fold size)^2, 11 GB for the thesis's 30,000 samples per fold.
 ``rbf``
     Plain ``SVC(kernel="rbf")`` fits, one per (C, gamma, fold), in parallel processes: the
     exhaustive reference, to check ``precomputed`` against where it is affordable.
@@ -45,6 +46,8 @@ IntArray = NDArray[np.int64]
 THESIS_C_EXPONENTS: tuple[int, ...] = tuple(range(-1, 5))
 THESIS_GAMMA_EXPONENTS: tuple[int, ...] = tuple(range(-13, -5))
 METHODS: tuple[str, ...] = ("precomputed", "rbf")
+#: How long to try reaching a Dask scheduler, seconds.
+DASK_CONNECT_TIMEOUT_S = 10.0
 #: Held-out samples scored together (bounds the kernel block).
 _BLOCK = 2048
 
@@ -144,10 +147,11 @@ def rbf_from_distances(distances: NDArray[np.float32], gamma: float, *, n_jobs: 
     bounds = np.linspace(0, distances.shape[0], max(1, n_jobs) * 4 + 1).astype(int)
 
     def block(start: int, stop: int) -> None:
-        np.multiply(distances[start:stop], -gamma, out=kernel[start:stop])
+        np.multiply(distances[start:stop], -gamma, out=kernel[start:stop], dtype=np.float64)
         np.exp(kernel[start:stop], out=kernel[start:stop])
 
-    Parallel(n_jobs=n_jobs, backend="threading")(delayed(block)(a, b) for a, b in zip(bounds[:-1], bounds[1:]))
+    Parallel(n_jobs=n_jobs, backend="threading")(
+        delayed(block)(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     return kernel
 
 
@@ -176,13 +180,28 @@ def _held_out_f1(distances_ba: NDArray[np.float32], y_b: IntArray, gamma: float,
     return _macro_f1(y_b, ovr_shape(decisions, first, second, classes.size), classes, labels)
 
 
-def _precomputed_gamma(distances_aa: NDArray[np.float32], y_a: IntArray, distances_ba: NDArray[np.float32],
-                       y_b: IntArray, gamma: float, Cs: Sequence[float], *, labels: int, n_jobs: int,
-                       svc_params: dict[str, Any]) -> tuple[list[float], list[float]]:
-    """F1 and fit seconds of every C for one fold and gamma, fits in ``n_jobs`` threads."""
+def raise_kernel(kernel: FloatArray, ratio: float, *, n_jobs: int = 1) -> None:
+    """``kernel ** ratio`` in place: the RBF kernel of ``ratio`` times the gamma (squaring for ratio 2)."""
     from joblib import Parallel, delayed
 
-    kernel = rbf_from_distances(distances_aa, gamma, n_jobs=n_jobs)
+    bounds = np.linspace(0, kernel.shape[0], max(1, n_jobs) * 4 + 1).astype(int)
+
+    def block(start: int, stop: int) -> None:
+        part = kernel[start:stop]
+        if ratio == 2.0:
+            np.square(part, out=part)
+        else:
+            np.power(part, ratio, out=part)
+
+    Parallel(n_jobs=n_jobs, backend="threading")(
+        delayed(block)(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+
+
+def _precomputed_gamma(kernel: FloatArray, y_a: IntArray, distances_ba: NDArray[np.float32],
+                       y_b: IntArray, gamma: float, Cs: Sequence[float], *, labels: int, n_jobs: int,
+                       svc_params: dict[str, Any]) -> tuple[list[float], list[float]]:
+    """F1 and fit seconds of every C for one fold and the kernel matrix of one gamma, fits in ``n_jobs`` threads."""
+    from joblib import Parallel, delayed
 
     def one(C: float) -> tuple[float, float]:
         fitted = _fit_precomputed(kernel, y_a, C, **svc_params)
@@ -196,9 +215,9 @@ def _precomputed_task(x_a: NDArray[np.float32], y_a: IntArray, x_b: NDArray[np.f
                       gamma: float, Cs: Sequence[float], labels: int,
                       svc_params: dict[str, Any]) -> tuple[list[float], list[float]]:
     """One (fold, gamma) task of a cluster run: distances, kernel and all Cs on one worker."""
-    distances_aa = squared_distances(x_a, x_a)
+    kernel = rbf_from_distances(squared_distances(x_a, x_a), gamma)
     distances_ba = squared_distances(x_b, x_a)
-    return _precomputed_gamma(distances_aa, y_a, distances_ba, y_b, gamma, Cs, labels=labels, n_jobs=1,
+    return _precomputed_gamma(kernel, y_a, distances_ba, y_b, gamma, Cs, labels=labels, n_jobs=1,
                               svc_params=svc_params)
 
 
@@ -221,7 +240,7 @@ def _connect(scheduler: str) -> Any:
         raise HaraInputError("Running the grid search on a Dask cluster needs dask and distributed: "
                              "pip install 'dask[distributed]'.") from None
     try:
-        return Client(scheduler, timeout="10s")
+        return Client(scheduler, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError) as exc:
         raise HaraInputError(f"Cannot reach the Dask scheduler at {scheduler} ({exc}).") from exc
 
@@ -270,10 +289,12 @@ def grid_search(
     """
     from sklearn.model_selection import StratifiedKFold
 
+    from hara.models.svm import SvmRecognizer
+
     cls = model_class(model)
-    if cls.input_kind not in ("svm684", "svm432"):
-        raise HaraInputError(f"The grid search tunes the RBF SVM on SVM features; {model!r} reads "
-                             f"{cls.input_kind!r} inputs. Use svm or svm_nogaze.")
+    if not issubclass(cls, SvmRecognizer) or cls.input_kind not in ("svm684", "svm432"):
+        raise HaraInputError(f"The grid search tunes C and gamma of the one-vs-one SVM (svm, or svm_nogaze on the "
+                             f"432 vector); {model!r} is not one.")
     if method not in METHODS:
         raise HaraInputError(f"Unknown grid search method {method!r}; the methods are {', '.join(METHODS)}.")
     grid_c, grid_gamma = tuple(float(c) for c in Cs), tuple(float(g) for g in gammas)
@@ -298,17 +319,23 @@ def grid_search(
     try:
         if method == "precomputed" and client is None:
             total, done = folds * len(grid_gamma), 0
+            # Ascending gammas: the next kernel is a power of the last (the square for the thesis's
+            # factor 2), so the training distances are needed only once and then freed.
+            order = np.argsort(grid_gamma)
             for fold, (train, test) in enumerate(splits):
-                distances_aa = squared_distances(x[train], x[train])
+                kernel = rbf_from_distances(squared_distances(x[train], x[train]), grid_gamma[order[0]],
+                                            n_jobs=n_jobs)
                 distances_ba = squared_distances(x[test], x[train])
-                for j, gamma in enumerate(grid_gamma):
-                    scores, fit_s = _precomputed_gamma(distances_aa, y[train], distances_ba, y[test], gamma, grid_c,
-                                                       labels=labels, n_jobs=n_jobs, svc_params=svc_params)
+                for rank, j in enumerate(order):
+                    if rank:
+                        raise_kernel(kernel, grid_gamma[j] / grid_gamma[order[rank - 1]], n_jobs=n_jobs)
+                    scores, fit_s = _precomputed_gamma(kernel, y[train], distances_ba, y[test], grid_gamma[j],
+                                                       grid_c, labels=labels, n_jobs=n_jobs, svc_params=svc_params)
                     f1[:, j, fold], seconds[:, j, fold] = scores, fit_s
                     done += 1
                     if progress is not None:
                         progress(done, total)
-                del distances_aa, distances_ba
+                del kernel, distances_ba
         else:
             _run_tasks(x, y, splits, grid_c, grid_gamma, method, labels, svc_params, f1, seconds,
                        n_jobs=n_jobs, dask=client is not None, progress=progress)
@@ -326,24 +353,23 @@ def _run_tasks(x: NDArray[np.float32], y: IntArray, splits: list[tuple[IntArray,
     """Independent tasks through joblib: local processes, or a Dask cluster."""
     from joblib import Parallel, delayed, parallel_config
 
+    keys: list[tuple[int, ...]]
     if method == "precomputed":
         keys = [(fold, j) for fold in range(len(splits)) for j in range(len(grid_gamma))]
-        calls = [delayed(_precomputed_task)(x[splits[fold][0]], y[splits[fold][0]], x[splits[fold][1]],
-                                            y[splits[fold][1]], grid_gamma[j], grid_c, labels, svc_params)
-                 for fold, j in keys]
+        calls = [delayed(_precomputed_task)(x[splits[k[0]][0]], y[splits[k[0]][0]], x[splits[k[0]][1]],
+                                            y[splits[k[0]][1]], grid_gamma[k[1]], grid_c, labels, svc_params)
+                 for k in keys]
     else:
         keys = [(fold, i, j) for fold in range(len(splits)) for i in range(len(grid_c)) for j in range(len(grid_gamma))]
-        calls = [delayed(_rbf_task)(x[splits[fold][0]], y[splits[fold][0]], x[splits[fold][1]], y[splits[fold][1]],
-                                    grid_c[i], grid_gamma[j], labels, svc_params) for fold, i, j in keys]
+        calls = [delayed(_rbf_task)(x[splits[k[0]][0]], y[splits[k[0]][0]], x[splits[k[0]][1]], y[splits[k[0]][1]],
+                                    grid_c[k[1]], grid_gamma[k[2]], labels, svc_params) for k in keys]
     backend = {"backend": "dask"} if dask else {"backend": "loky", "n_jobs": n_jobs}
     with parallel_config(**backend):
         results = Parallel(return_as="generator")(calls)
         for done, (key, result) in enumerate(zip(keys, results, strict=True), start=1):
             if method == "precomputed":
-                fold, j = key
-                f1[:, j, fold], seconds[:, j, fold] = result
+                f1[:, key[1], key[0]], seconds[:, key[1], key[0]] = result
             else:
-                fold, i, j = key
-                f1[i, j, fold], seconds[i, j, fold] = result
+                f1[key[1], key[2], key[0]], seconds[key[1], key[2], key[0]] = result
             if progress is not None:
                 progress(done, len(keys))

@@ -79,11 +79,21 @@ class FrameMetrics:
     accuracy: float
     confusion: IntArray
 
+    @property
+    def present(self) -> NDArray[np.bool_]:
+        """Labels that occur in the true or the predicted labels, shape (L,): those the macro F1 averages."""
+        return (self.support > 0) | (self.confusion.sum(axis=0) > 0)
+
     def to_dict(self, vocabulary: LabelVocabulary) -> dict[str, Any]:
-        """Plain JSON with labels by name."""
+        """Plain JSON with labels by name; a label that occurs nowhere has None as its scores."""
         names = vocabulary.names
-        def per_label(values: npt.ArrayLike) -> dict[str, float]:
-            return {name: float(v) for name, v in zip(names, np.asarray(values), strict=True)}
+        present = self.present
+
+        def per_label(values: npt.ArrayLike) -> dict[str, float | None]:
+            # None: the label is neither true nor predicted anywhere, so it has no score.
+            return {name: float(v) if here else None
+                    for name, v, here in zip(names, np.asarray(values), present, strict=True)}
+
         return {
             "macro_f1": self.macro_f1,
             "accuracy": self.accuracy,

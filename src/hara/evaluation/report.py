@@ -72,7 +72,7 @@ def plot_timeline(
     vocabulary = validation.vocabulary
     colors = vocabulary.colors
     runs = validation.runs()[:max_sessions]
-    fig, axes = plt.subplots(len(runs), 1, figsize=(12, 0.5 + 0.42 * len(rows) * len(runs) + 0.4), squeeze=False)
+    fig, axes = plt.subplots(len(runs), 1, figsize=(12, 1.2 + (0.42 * len(rows) + 0.45) * len(runs)), squeeze=False)
     for ax, run in zip(axes[:, 0], runs, strict=True):
         times = validation.times_s[run]
         step = float(np.median(np.diff(times))) if times.size > 1 else 0.1
@@ -86,9 +86,10 @@ def plot_timeline(
         ax.set_title(f"{session}, {times[0]:.0f}-{edges[-1]:.0f} s", fontsize=9, loc="left")
     axes[-1, 0].set_xlabel("time in session (s)")
     handles = [Patch(color=vocabulary.color(i), label=name) for i, name in enumerate(vocabulary.names)]
-    fig.legend(handles=handles, loc="upper center", ncol=min(len(handles), 8), fontsize=8, frameon=False)
-    fig.suptitle(title, y=0.995, fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.suptitle(title, fontsize=10)
+    height = fig.get_figheight()
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 8), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.35 / height, 1, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -157,7 +158,7 @@ def results_table(evaluations: Sequence[Evaluation], *, smoothed: bool = False) 
     lines = ["| model | macro F1 | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     for result in evaluations:
         metrics = result.smoothed_frame if smoothed and result.smoothed_frame is not None else result.frame
-        cells = " | ".join(f"{v:.2f}" for v in metrics.f1)
+        cells = " | ".join(f"{v:.2f}" if here else "—" for v, here in zip(metrics.f1, metrics.present, strict=True))
         lines.append(f"| {result.model} | {metrics.macro_f1:.3f} | {cells} |")
     return "\n".join(lines)
 

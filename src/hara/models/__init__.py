@@ -8,7 +8,7 @@ name                input kind   model
 ``svm_proba``       svm684       the SVC with per-class sigmoid (Platt) calibration: probabilities
 ``svm_nogaze``      svm432       ``svm`` on the vector without gaze (the thesis's baseline)
 ``hgb``             svm684       histogram gradient-boosted trees (not in the thesis)
-``lstm_*``          sequence     the LSTMs (issue 7), when torch is installed
+``lstm*``           sequence     the LSTMs (issue 7: ``lstm``, ``lstm_structural``, ...), with torch
 ==================  ===========  =================================================================
 
 >>> from hara.models import create, load_model

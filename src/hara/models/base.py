@@ -201,7 +201,7 @@ class Recognizer(ABC):
         self._fit(inputs, labels, validation=held_out, progress=progress)
         return self
 
-    def _check_params(self) -> None:
+    def _check_params(self) -> None:  # noqa: B027  (optional hook: most models override it)
         """Validate the parameters (called first by :meth:`fit`); raise HaraInputError."""
 
     @abstractmethod
@@ -367,9 +367,13 @@ _KNOWN_MODULES: dict[str, str] = {
     "svm_ovr": "hara.models.svm",
     "svm_proba": "hara.models.svm",
     "hgb": "hara.models.trees",
+    "lstm": "hara.models.lstm",
+    "lstm_improved": "hara.models.lstm",
+    "lstm_structural": "hara.models.lstm_structural",
+    "lstm_structural_improved": "hara.models.lstm_structural",
 }
 #: Modules of this package that define no models.
-_NOT_MODEL_MODULES = frozenset({"base", "container", "inputs"})
+_NOT_MODEL_MODULES = frozenset({"base", "container", "inputs", "kernels"})
 #: Modules that failed to import (a missing optional dependency), with the reason.
 _UNAVAILABLE: dict[str, str] = {}
 _discovered = False

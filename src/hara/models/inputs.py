@@ -123,7 +123,8 @@ def take_inputs(inputs: ModelInputs, index: npt.ArrayLike) -> ModelInputs:
     if isinstance(inputs, SvmInputs):
         return SvmInputs(inputs.values[rows], inputs.schema)
     input_kind_of(inputs)
-    return dataclasses.replace(inputs, **{name: getattr(inputs, name)[rows] for name in _SEQUENCE_ROW_FIELDS})
+    taken: dict[str, Any] = {name: getattr(inputs, name)[rows] for name in _SEQUENCE_ROW_FIELDS}
+    return dataclasses.replace(inputs, **taken)
 
 
 def concat_inputs(parts: Sequence[ModelInputs]) -> ModelInputs:
@@ -143,9 +144,8 @@ def concat_inputs(parts: Sequence[ModelInputs]) -> ModelInputs:
     if isinstance(first, SvmInputs):
         return SvmInputs(np.concatenate([p.values for p in parts]), first.schema)  # type: ignore[union-attr]
     assert kind == "sequence"
-    return dataclasses.replace(
-        first, **{name: np.concatenate([getattr(p, name) for p in parts]) for name in _SEQUENCE_ROW_FIELDS}
-    )
+    rows: dict[str, Any] = {name: np.concatenate([getattr(p, name) for p in parts]) for name in _SEQUENCE_ROW_FIELDS}
+    return dataclasses.replace(first, **rows)
 
 
 def inputs_from_recording(kind: str, recording: Recording, sample_times_s: npt.ArrayLike) -> ModelInputs:

@@ -100,7 +100,9 @@ class SimpleLstmNetwork(nn.Module):
 
     def step_vectors(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """The per-step input vectors, shape (B, T, D)."""
-        items = self.encoder(self.encoder.augment(batch))
+        # No shift augmentation here: without relational pairs the absolute positions are all
+        # the simple model has (shifting them cost it about 0.02 macro F1 and doubled the spread).
+        items = self.encoder(batch)
         lead = items.objects.shape[:2]
         return torch.cat([items.objects.reshape(*lead, -1), items.joints.reshape(*lead, -1),
                           items.gaze.reshape(*lead, -1)], dim=-1)

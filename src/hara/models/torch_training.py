@@ -15,9 +15,11 @@ Two configurations (thesis 4.2 and 6.3.2, DESIGN.md 6):
     AdamW (learning rate 3e-3, weight decay 1e-4) halved when the validation loss stalls for
     3 epochs, gradient norm clipped at 1, balanced class weights in the loss, inputs
     normalized with training statistics, a validity flag beside every item, object sizes
-    beside the object properties, quaternions on one hemisphere, and in the structural model
-    object-gaze pairs and relation features per pair (offset, distance, relative rotation,
-    position to the gaze ray); the same early stopping.
+    beside the object properties, quaternions on one hemisphere, dropout 0.2 before the
+    softmax layer; in the structural model also object-gaze pairs, pairs described by their
+    relation (offset, distance, relative rotation, position to the gaze ray) instead of both
+    absolute poses, and random horizontal shifts of the training sequences (0.3 m); the
+    same early stopping.
 
 Determinism: everything random (initialization, shuffling, dropout) draws from the global
 torch generator seeded inside :func:`seeded`, which restores the caller's generator state and
@@ -93,8 +95,8 @@ class LstmConfig:
         Structural model only: pairs carry both items' poses (the thesis); False leaves
         only their constant parts, flags and relations, so pairs describe relations alone.
     shift_m : float
-        Training only: move each training sequence as a whole by a random horizontal
-        offset, uniform in [-shift_m, shift_m] metres per axis (0: never).
+        Structural model only, in training: move each training sequence as a whole by a
+        random horizontal offset, uniform in [-shift_m, shift_m] metres per axis (0: never).
     dropout : float
         Dropout before the dense layer (0: none).
     pooling : {"sum", "sum_max"}

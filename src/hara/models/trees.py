@@ -93,9 +93,11 @@ class HgbRecognizer(Recognizer):
         label imbalance well enough unweighted (see the demo's per-class F1).
     random_state : int
         Seeds the feature subsampling.
-    threads : int, optional
-        OpenMP threads while training (default: all cores). 1 is quicker on a machine that
-        other work keeps busy, where threads wait for each other at every split.
+    threads : int or None
+        OpenMP threads while training (None: all cores). Default 1: the trees' many short
+        parallel steps make threads wait for each other, and on a machine that other work
+        keeps busy two threads were 7 times slower than one (2,821 samples, 20 iterations:
+        8 s against 59 s); on an idle machine more threads help somewhat.
     """
 
     input_kind = "svm684"
@@ -103,7 +105,7 @@ class HgbRecognizer(Recognizer):
 
     def __init__(self, *, max_iter: int = 100, learning_rate: float = 0.1, max_leaf_nodes: int = 31,
                  min_samples_leaf: int = 20, l2_regularization: float = 0.0, max_features: float = 0.5,
-                 class_weight: str | None = None, random_state: int = 0, threads: int | None = None) -> None:
+                 class_weight: str | None = None, random_state: int = 0, threads: int | None = 1) -> None:
         self.max_iter = max_iter
         self.learning_rate = learning_rate
         self.max_leaf_nodes = max_leaf_nodes
