@@ -29,12 +29,12 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 __all__ = [
-    "angles_between_normals", "box_corners", "compose_quaternions",
-    "corner_box_distances", "inverse_transform_points", "invert_quaternions",
+    "angles_between_normals", "axis_angle_quaternions", "box_corners", "compose_poses", "compose_quaternions",
+    "corner_box_distances", "inverse_transform_points", "invert_poses", "invert_quaternions",
     "matrices_from_quaternions", "point_box_distances", "points_in_plane_frames",
     "quaternions_from_matrices", "ray_box_distances", "ray_plane_intersections",
     "relative_orientations", "rotate_vectors", "slerp_quaternions", "tilt_angles",
-    "top_normals", "transform_points",
+    "top_normals", "transform_points", "yaw_quaternions",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -617,3 +617,46 @@ def relative_orientations(
     return _canonical(
         compose_quaternions(invert_quaternions(q_reference), q_primary)
     )
+
+
+# --------------------------------------------------------------------------------------
+# Rotations from angles, and poses
+
+
+def yaw_quaternions(yaw_rad: npt.ArrayLike) -> FloatArray:
+    """Rotations about world z by ``yaw_rad``, shape (..., 4), (x, y, z, w)."""
+    half = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
+    zero = np.zeros_like(half)
+    return np.stack([zero, zero, np.sin(half), np.cos(half)], axis=-1)
+
+
+def axis_angle_quaternions(axis: npt.ArrayLike, angle_rad: npt.ArrayLike) -> FloatArray:
+    """Rotations by ``angle_rad`` about unit ``axis``.
+
+    Parameters
+    ----------
+    axis : array_like, shape (..., 3)
+        Unit rotation axes.
+    angle_rad : array_like, shape (...)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+    """
+    half = 0.5 * np.asarray(angle_rad, dtype=np.float64)
+    vector = np.asarray(axis, dtype=np.float64) * np.sin(half)[..., None]
+    return np.concatenate([vector, np.cos(half)[..., None]], axis=-1)
+
+
+def compose_poses(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+    """The pose ``a * b``: frame ``b`` given in frame ``a``, expressed in the world. Shape (..., 7)."""
+    pa, qa = np.asarray(a, dtype=np.float64)[..., :3], np.asarray(a, dtype=np.float64)[..., 3:]
+    pb, qb = np.asarray(b, dtype=np.float64)[..., :3], np.asarray(b, dtype=np.float64)[..., 3:]
+    return np.concatenate([pa + rotate_vectors(qa, pb), compose_quaternions(qa, qb)], axis=-1)
+
+
+def invert_poses(a: npt.ArrayLike) -> FloatArray:
+    """Inverse poses, shape (..., 7)."""
+    pose = np.asarray(a, dtype=np.float64)
+    q_inv = pose[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
+    return np.concatenate([-rotate_vectors(q_inv, pose[..., :3]), q_inv], axis=-1)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hara.geometry import tilt_angles
+from hara.geometry import tilt_angles, yaw_quaternions
 from hara.sim.motion import (
     arc_poses,
     fitts_duration_s,
@@ -11,7 +11,6 @@ from hara.sim.motion import (
     minimum_jerk,
     tilt_about_pivot,
     wrap_angle,
-    yaw_quaternions,
 )
 from hara.sim.tracks import BasePath, Fixations, ObjectTrack, Transport
 

@@ -22,8 +22,8 @@ import numpy as np
 import scipy.signal
 from numpy.typing import NDArray
 
-from hara.geometry import compose_quaternions, rotate_vectors
-from hara.sim.motion import axis_angle_quaternions, frames_from_axes, wrap_angle, yaw_quaternions
+from hara.geometry import axis_angle_quaternions, compose_quaternions, rotate_vectors, yaw_quaternions
+from hara.sim.motion import frames_from_axes, wrap_angle
 
 FloatArray = NDArray[np.float64]
 

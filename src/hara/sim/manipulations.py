@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.geometry import compose_quaternions, rotate_vectors
+from hara.geometry import compose_quaternions, rotate_vectors, yaw_quaternions
 from hara.sim.actions import Performer
-from hara.sim.motion import UP, frames_from_axes, lift_for, yaw_quaternions
+from hara.sim.motion import UP, frames_from_axes, lift_for
 from hara.sim.tracks import BODY_ANCHOR, WORLD_ANCHOR, HandAttached, HandMove, Strokes, Tilt, Transport
 from hara.sim.world import approach_direction, offset_in, side_grasp, standing_spot
 

@@ -12,7 +12,12 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.geometry import compose_quaternions, rotate_vectors, slerp_quaternions
+from hara.geometry import (
+    axis_angle_quaternions,
+    compose_quaternions,
+    rotate_vectors,
+    slerp_quaternions,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -110,29 +115,8 @@ def fitts_duration_s(
     return float(max(minimum_s, duration * np.exp(variability * rng.standard_normal())))
 
 
-def yaw_quaternions(yaw_rad: npt.ArrayLike) -> FloatArray:
-    """Rotations about world z by ``yaw_rad``, shape (..., 4), (x, y, z, w)."""
-    half = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
-    zero = np.zeros_like(half)
-    return np.stack([zero, zero, np.sin(half), np.cos(half)], axis=-1)
 
 
-def axis_angle_quaternions(axis: npt.ArrayLike, angle_rad: npt.ArrayLike) -> FloatArray:
-    """Rotations by ``angle_rad`` about unit ``axis``.
-
-    Parameters
-    ----------
-    axis : array_like, shape (..., 3)
-        Unit rotation axes.
-    angle_rad : array_like, shape (...)
-
-    Returns
-    -------
-    ndarray, shape (..., 4)
-    """
-    half = 0.5 * np.asarray(angle_rad, dtype=np.float64)
-    vector = np.asarray(axis, dtype=np.float64) * np.sin(half)[..., None]
-    return np.concatenate([vector, np.cos(half)[..., None]], axis=-1)
 
 
 def frames_from_axes(x_axis: npt.ArrayLike, up_hint: npt.ArrayLike) -> FloatArray:
@@ -158,18 +142,8 @@ def frames_from_axes(x_axis: npt.ArrayLike, up_hint: npt.ArrayLike) -> FloatArra
     return quaternions_from_matrices(np.stack([x, y, z], axis=-1))
 
 
-def compose_poses(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
-    """The pose ``a * b``: frame ``b`` given in frame ``a``, expressed in the world. Shape (..., 7)."""
-    pa, qa = np.asarray(a, dtype=np.float64)[..., :3], np.asarray(a, dtype=np.float64)[..., 3:]
-    pb, qb = np.asarray(b, dtype=np.float64)[..., :3], np.asarray(b, dtype=np.float64)[..., 3:]
-    return np.concatenate([pa + rotate_vectors(qa, pb), compose_quaternions(qa, qb)], axis=-1)
 
 
-def invert_poses(a: npt.ArrayLike) -> FloatArray:
-    """Inverse poses, shape (..., 7)."""
-    pose = np.asarray(a, dtype=np.float64)
-    q_inv = pose[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
-    return np.concatenate([-rotate_vectors(q_inv, pose[..., :3]), q_inv], axis=-1)
 
 
 def arc_poses(s: npt.ArrayLike, start: FloatArray, end: FloatArray, lift_m: float) -> FloatArray:

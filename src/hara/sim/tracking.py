@@ -9,9 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.geometry import compose_quaternions
+from hara.geometry import axis_angle_quaternions, compose_quaternions
 from hara.sim.actor import head_glitch_rotation
-from hara.sim.motion import axis_angle_quaternions
 from hara.sim.scenario import TrackingNoise
 
 FloatArray = NDArray[np.float64]

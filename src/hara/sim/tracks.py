@@ -15,15 +15,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.sim.motion import (
-    arc_poses,
-    axis_angle_quaternions,
-    compose_poses,
-    keyframe_profile,
-    progress,
-    tilt_about_pivot,
-    wrap_angle,
-)
+from hara.geometry import axis_angle_quaternions, compose_poses
+from hara.sim.motion import arc_poses, keyframe_profile, progress, tilt_about_pivot, wrap_angle
 
 FloatArray = NDArray[np.float64]
 

@@ -12,17 +12,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.geometry import inverse_transform_points, rotate_vectors, transform_points
-from hara.scene import Scene
-from hara.sim.motion import (
-    UP,
+from hara.geometry import (
     axis_angle_quaternions,
     compose_poses,
-    frames_from_axes,
+    inverse_transform_points,
     invert_poses,
-    rest_height_offset,
+    rotate_vectors,
+    transform_points,
     yaw_quaternions,
 )
+from hara.scene import Scene
+from hara.sim.motion import UP, frames_from_axes, rest_height_offset
 from hara.sim.scenario import TablePlacement
 
 FloatArray = NDArray[np.float64]
