@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from hara.labels import Segments
@@ -41,6 +43,25 @@ def make_recording(frames: int = 240, *, seed: int = 0, rate_hz: float = 120.0) 
         source="test",
         metadata={"actor": "tester"},
     )
+
+
+#: Two sessions of 90 s each: about 1,400 labeled samples at 10 Hz.
+SIM_MINUTES, SIM_SESSIONS, SIM_SEED = 3.0, 2, 3
+
+
+def simulated_sessions(base: Path) -> Path:
+    """The folder of the small simulated sessions under ``base``, simulated on first use."""
+    folder = base / f"hara-sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}"
+    done = folder / ".complete"
+    if not done.exists():
+        from hara.recording_file import write_recording
+        from hara.sim import simulate
+
+        folder.mkdir(parents=True, exist_ok=True)
+        for index, simulated in enumerate(simulate(minutes=SIM_MINUTES, sessions=SIM_SESSIONS, seed=SIM_SEED)):
+            write_recording(folder / f"session_{index:03d}.h5", simulated, force=True)
+        done.touch()
+    return folder
 
 
 def _unit_quaternions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
