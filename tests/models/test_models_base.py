@@ -205,3 +205,135 @@ def test_tampered_model_file_is_refused(tmp_path):
             archive.writestr(name, data)
     with pytest.raises(HaraInputError, match="modified after it was written: 'config.json' does not match its checksum"):
         load_model(path)
+
+
+# ----------------------------------------------------------------------------------------
+# A real `svm` model file, damaged, edited or applied to data it was not trained for.
+
+
+def _saved_svm(tmp_path):
+    train = _dataset([0, 1, 2] * 10)
+    path = tmp_path / "svm.hara-model"
+    create("svm").fit(train).save(path)
+    return train, path
+
+
+def _rewrite_members(path, change, *, fresh_checksums):
+    """Rewrite a model zip with ``change(members)`` applied; ``fresh_checksums`` mimics an editor who knows the format."""
+    import hashlib
+
+    with zipfile.ZipFile(path) as archive:
+        members = {i.filename: archive.read(i) for i in archive.infolist()}
+    change(members)
+    if fresh_checksums:
+        members["checksums.json"] = json.dumps({name: hashlib.sha256(data).hexdigest() for name, data in members.items()
+                                                if name != "checksums.json"}).encode()
+    with zipfile.ZipFile(path, "w") as archive:  # zipfile writes a matching CRC: only hara's checksums can tell
+        for name, data in members.items():
+            archive.writestr(name, data)
+
+
+def test_a_flipped_byte_in_the_support_vectors_is_refused(tmp_path):
+    train, path = _saved_svm(tmp_path)
+    before = load_model(path).scores(train)
+
+    def flip_last_byte(members):
+        data = bytearray(members["arrays/support_vectors.npy"])
+        data[-1] ^= 0x01  # the lowest mantissa bit of the last float32 feature of the last support vector
+        members["arrays/support_vectors.npy"] = bytes(data)
+
+    broken = tmp_path / "flipped.hara-model"
+    broken.write_bytes(path.read_bytes())
+    _rewrite_members(broken, flip_last_byte, fresh_checksums=False)
+    with pytest.raises(HaraInputError, match=f"^{broken}: the model file was modified after it was written: "
+                                             r"'arrays/support_vectors\.npy' does not match its checksum"):
+        load_model(broken)
+    # The same flip with recomputed checksums loads: the file is then a different, consistent model.
+    _rewrite_members(broken, flip_last_byte, fresh_checksums=True)
+    after = load_model(broken).scores(train)
+    assert after.shape == before.shape and np.abs(after - before).max() < 1e-3
+
+
+def test_an_edited_array_header_is_refused(tmp_path):
+    _, path = _saved_svm(tmp_path)
+    vectors = read_model_file(path).arrays["support_vectors"]
+    count = vectors.shape[0]
+    assert vectors.shape == (count, 684)
+
+    def transpose_header(members):
+        data = members["arrays/support_vectors.npy"]
+        old, new = f"({count}, 684)".encode(), f"(684, {count})".encode()
+        assert data.count(old) == 1 and len(old) == len(new)
+        members["arrays/support_vectors.npy"] = data.replace(old, new)
+
+    edited = tmp_path / "header.hara-model"
+    edited.write_bytes(path.read_bytes())
+    _rewrite_members(edited, transpose_header, fresh_checksums=False)
+    with pytest.raises(HaraInputError, match=r"'arrays/support_vectors\.npy' does not match its checksum"):
+        load_model(edited)
+    # An editor who also recomputes the checksums is stopped by the SVM's own consistency check.
+    edited.write_bytes(path.read_bytes())
+    _rewrite_members(edited, transpose_header, fresh_checksums=True)
+    with pytest.raises(HaraInputError, match=f"^{edited}: the support vectors \\(\\(684, {count}\\)\\) do not fit "
+                                             "the support counts"):
+        load_model(edited)
+
+
+def test_a_loaded_model_refuses_data_with_other_labels_or_features(tmp_path):
+    train, path = _saved_svm(tmp_path)
+    model = load_model(path)
+    other = LabelVocabulary(("rest", "aim", "strike"), "rest")
+    with pytest.raises(HaraInputError, match=r"^The model was trained with the labels \['null', 'reaching', .*\]; "
+                                             r"the data has \['rest', 'aim', 'strike'\]\.$"):
+        model.predict(_dataset([0, 1, 2], vocabulary=other))
+    no_gaze = SvmInputs(np.zeros((2, 432), dtype=np.float32), svm_schema(gaze=False))
+    with pytest.raises(HaraInputError, match="^The model 'svm' reads 'svm684' inputs; these are 'svm432'"):
+        model.scores(no_gaze)
+    from dataclasses import replace
+
+    schema = svm_schema(gaze=True)
+    swapped = replace(schema, columns=schema.columns[:10] + (schema.columns[11], schema.columns[10]) + schema.columns[12:])
+    with pytest.raises(HaraInputError, match=f"column 10 is '{schema.columns[11]}' instead of '{schema.columns[10]}'"):
+        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), swapped))
+    newer = replace(schema, version="hara-features-2")
+    with pytest.raises(HaraInputError, match="trained on features of version 'hara-features-1'; these are "
+                                             "'hara-features-2'. Train the model again"):
+        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), newer))
+    # The data it was trained for still goes through.
+    np.testing.assert_array_equal(model.predict(train), create("svm").fit(train).predict(train))
+
+
+def _as_written_by(path, *, hara_version, format_version=None, feature_version=None):
+    """The file as a later hara would have written it (consistent checksums)."""
+
+    def later(members):
+        config = json.loads(members["config.json"])
+        config["hara_version"] = hara_version
+        if format_version is not None:
+            config["format_version"] = format_version
+        if feature_version is not None:
+            config["inputs"]["feature_version"] = feature_version
+        members["config.json"] = json.dumps(config).encode()
+
+    _rewrite_members(path, later, fresh_checksums=True)
+
+
+def test_files_from_a_future_hara_are_refused_when_their_format_or_features_are_newer(tmp_path):
+    train, path = _saved_svm(tmp_path)
+    newer_format = tmp_path / "format.hara-model"
+    newer_format.write_bytes(path.read_bytes())
+    _as_written_by(newer_format, hara_version="99.0", format_version=2)
+    with pytest.raises(HaraInputError, match=f"^{newer_format}: model file format version 2 is not supported; this "
+                                             r"hara \(version .*\) reads versions up to 1\.$"):
+        load_model(newer_format)
+    newer_features = tmp_path / "features.hara-model"
+    newer_features.write_bytes(path.read_bytes())
+    _as_written_by(newer_features, hara_version="99.0", feature_version="hara-features-2")
+    with pytest.raises(HaraInputError, match=f"^{newer_features}: made with features 'hara-features-2' \\(hara 99.0\\); "
+                                             f"this hara computes '{FEATURE_VERSION}'. Train the model again."):
+        load_model(newer_features)
+    # A later hara that wrote the same format and features: the version alone is no reason to refuse.
+    same_format = tmp_path / "same.hara-model"
+    same_format.write_bytes(path.read_bytes())
+    _as_written_by(same_format, hara_version="99.0")
+    np.testing.assert_array_equal(load_model(same_format).scores(train), load_model(path).scores(train))

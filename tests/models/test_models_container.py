@@ -6,6 +6,7 @@ import io
 import json
 import pickle
 import zipfile
+import zlib
 
 import numpy as np
 import pytest
@@ -158,3 +159,56 @@ def test_a_newer_format_version_is_refused(tmp_path):
     _rewrite(path, newer)
     with pytest.raises(HaraInputError, match="format version 99 is not supported"):
         read_model_file(path)
+
+
+def _flipped_copies(path, member, tmp_path):
+    """Copies of ``path`` with one bit flipped, for every byte of ``member``'s stored (deflated) data."""
+    raw = path.read_bytes()
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo(member)
+    # The local header is 30 bytes plus the name and its own extra field (not always the central directory's).
+    name_length, extra_length = int.from_bytes(raw[info.header_offset + 26:info.header_offset + 28], "little"), \
+        int.from_bytes(raw[info.header_offset + 28:info.header_offset + 30], "little")
+    start = info.header_offset + 30 + name_length + extra_length
+    for position in range(start, start + info.compress_size):
+        damaged = bytearray(raw)
+        damaged[position] ^= 0x10
+        copy = tmp_path / "flipped.hara-model"
+        copy.write_bytes(damaged)
+        yield position, copy
+
+
+def _check_flips(path, tmp_path):
+    original = read_model_file(path)
+    refused = 0
+    for position, copy in _flipped_copies(path, "arrays/weights.npy", tmp_path):
+        try:
+            back = read_model_file(copy)
+        except HaraInputError as exc:
+            assert str(exc).startswith(f"{copy}: the model file is damaged (arrays/weights.npy: "), (position, exc)
+            refused += 1
+        else:  # a flip in the padding bits of the deflate stream leaves the data as it was
+            np.testing.assert_array_equal(back.arrays["weights"], original.arrays["weights"])
+    return refused
+
+
+def test_every_flipped_bit_in_stored_weights_is_refused_as_damage(tmp_path):
+    """A zip whose members are stored, not deflated (as other zip tools write it): the CRC catches every flip."""
+    path = tmp_path / "m.hara-model"
+    _write(path)
+    _rewrite(path, lambda members: members)  # zipfile's default: ZIP_STORED
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("arrays/weights.npy")
+    assert info.compress_type == zipfile.ZIP_STORED
+    assert _check_flips(path, tmp_path) == info.compress_size
+
+
+@pytest.mark.xfail(strict=True, raises=zlib.error,
+                   reason="container._read_member lets zlib.error through (a flip that breaks the deflate "
+                          "stream itself, not only its CRC); it should say 'damaged' as for a bad CRC")
+def test_every_flipped_bit_in_deflated_weights_is_refused_or_harmless(tmp_path):
+    """The file as hara writes it: each flip in the weights' deflated bytes is refused as damage, or changes nothing."""
+    path = tmp_path / "m.hara-model"
+    write_model_file(path, ModelFile(config={"model": "x"},
+                                     arrays={"weights": np.random.default_rng(0).normal(size=(20, 30))}))
+    _check_flips(path, tmp_path)
