@@ -1,6 +1,6 @@
 """A session made from a Motive CSV, a Pupil export and a label CSV with its own vocabulary goes
-through the rest of hara: `hara labels import`, `hara info` and `hara features`; append `hara train`
-and `hara evaluate` to `_later_commands` when they exist."""
+through the rest of hara: `hara labels import`, `hara info`, `hara features`, `hara train` and
+`hara evaluate` (the thesis's time split: the first 80 % of the labeled part trains)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import pytest
 from io_test_files import TEST_DATA, random_quaternions, real, write_motive_csv
 
 from hara.cli import main
+from hara.models import model_file_info
 from hara.recording_file import read_recording
 
 POOL_SCENE = """\
@@ -41,8 +42,14 @@ def run(capsys, *args):
 
 
 def _later_commands(session, tmp_path):
-    """The commands after import: features now; `hara train` and `hara evaluate` go here once they exist."""
-    return [["features", session, "--out", tmp_path / f"{session.stem}_features.h5", "--cache-dir", tmp_path / "cache"]]
+    """The commands after import; `train` and `evaluate` write their results to JSON files."""
+    model = tmp_path / f"{session.stem}.hara-model"
+    cache = ["--cache-dir", tmp_path / "cache"]
+    return [
+        ["features", session, "--out", tmp_path / f"{session.stem}_features.h5", *cache],
+        ["train", "--model", "svm", "--data", session, "--out", model, "--json", tmp_path / "train.json", *cache],
+        ["evaluate", "--model", model, "--data", session, "--json", tmp_path / "evaluate.json", *cache],
+    ]
 
 
 def _go_through_hara(capsys, tmp_path, session, labels_csv, vocabulary, background, *, frames, gaze_samples,
@@ -60,7 +67,24 @@ def _go_through_hara(capsys, tmp_path, session, labels_csv, vocabulary, backgrou
     for command in _later_commands(session, tmp_path):
         status, _, err = run(capsys, *command)
         assert status == 0, err
-    return info
+    return info, json.loads((tmp_path / "train.json").read_text()), json.loads((tmp_path / "evaluate.json").read_text())
+
+
+def _check_recognition(trained, evaluated, vocabulary, *, n_train, n_val, support):
+    """The model file and the results speak the lab's own labels; the numbers are consistent with each other."""
+    names = vocabulary.split(",")
+    assert model_file_info(trained["file"])["vocabulary"]["names"] == names
+    assert trained["model"] == "svm" and trained["n_train"] == n_train and trained["split"]["split"] == "time"
+    result = evaluated["recognition"]["svm"]
+    assert result["n_train"] == n_train and result["n_val"] == n_val
+    assert list(result["per_class_f1"]) == names and result["support"] == dict(zip(names, support, strict=True))
+    confusion = np.array(result["confusion"])
+    assert confusion.shape == (len(names), len(names)) and confusion.sum() == n_val
+    np.testing.assert_array_equal(confusion.sum(axis=1), support)
+    assert result["accuracy"] == pytest.approx(np.trace(confusion) / n_val)
+    scored = [f1 for f1 in result["per_class_f1"].values() if f1 is not None]
+    assert 0.0 <= result["macro_f1"] <= 1.0 and result["macro_f1"] == pytest.approx(np.mean(scored))
+    return result
 
 
 def test_motive_pupil_and_labels_from_real_files(tmp_path, capsys):
@@ -82,9 +106,12 @@ def test_motive_pupil_and_labels_from_real_files(tmp_path, capsys):
     rec = read_recording(session)
     assert len(rec) == 3856 and len(rec.gaze) == 2968
     assert np.isfinite(rec.joint_poses[:, rec.scene.skeleton.joints.index("RHand")]).all()
-    info = _go_through_hara(capsys, tmp_path, session, tmp_path / "labels.csv", "rest,aim,strike", "rest",
+    info, trained, evaluated = _go_through_hara(capsys, tmp_path, session, tmp_path / "labels.csv", "rest,aim,strike", "rest",
                             frames=3856, gaze_samples=2968, gaze_valid=(0.6, 0.75))  # 25 s of gaze in 32 s
     assert info["labels"]["strike"]["segments"] == 2
+    # Labeled 4..21 s at 10 Hz (the leading and trailing rest dropped): 4..17.6 s trains, 17.6..21 s
+    # (aim to 20 s, strike to 21 s) validates.
+    _check_recognition(trained, evaluated, "rest,aim,strike", n_train=136, n_val=34, support=[0, 24, 10])
     status, out, err = run(capsys, "import", "labels", tmp_path / "labels.csv", "--into", session,
                            "--out", tmp_path / "relabeled.h5", "--replace-labels")
     assert status == 0, err
@@ -113,6 +140,9 @@ def test_synthetic_take_with_the_copied_pupil_excerpt(tmp_path, capsys):
                            "--out", tmp_path / "with_gaze.h5", "--sync", "1216.218711=1.0")
     assert status == 0, err
     (tmp_path / "labels.csv").write_text("start_s,end_s,label\n0.5,1.5,lift\n1.5,2.5,sip\n")
-    info = _go_through_hara(capsys, tmp_path, tmp_path / "with_gaze.h5", tmp_path / "labels.csv", "idle,lift,sip",
+    info, trained, evaluated = _go_through_hara(capsys, tmp_path, tmp_path / "with_gaze.h5", tmp_path / "labels.csv", "idle,lift,sip",
                             "idle", frames=frames, gaze_samples=240, gaze_valid=(0.1, 0.2))  # 1 s of gaze in 5 s
     assert info["labels"]["sip"]["segments"] == 1
+    # 0.5..2.5 s labeled: 16 samples train (lift and sip), the last 4 (sip) validate.
+    result = _check_recognition(trained, evaluated, "idle,lift,sip", n_train=16, n_val=4, support=[0, 0, 4])
+    assert result["per_class_f1"]["idle"] is None  # absent from training and validation alike: no score
