@@ -17,12 +17,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
 	@touch $(STAMP)
 
-# Until `hara demo` (recognition) is finished: simulate, summarize, compute features, draw a moment.
+# Simulate a default dataset, train and evaluate svm, svm_nogaze and hgb, print the results
+# table and write $(DEMO_DIR)/results.json and $(DEMO_DIR)/report.md (a few minutes on 2 cores).
 demo: $(STAMP)
-	$(BIN)/hara simulate --minutes 6 --sessions 2 --seed 1 --out $(DEMO_DIR) --force
-	$(BIN)/hara info $(DEMO_DIR)/session_000.h5
-	$(BIN)/hara features $(DEMO_DIR)/session_000.h5 $(DEMO_DIR)/session_001.h5 --out $(DEMO_DIR)/features.h5 --force
-	$(BIN)/hara snapshot $(DEMO_DIR)/session_000.h5 --time 60 --window 4 --out $(DEMO_DIR)/snapshot_60s.png --force
+	$(BIN)/hara demo --out $(DEMO_DIR)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
