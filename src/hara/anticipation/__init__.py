@@ -1,0 +1,45 @@
+"""Anticipation: the activity about a second ahead, from sampled futures scored by a recognizer.
+
+=================================================  ==============================================
+:class:`Anticipator`                               one step: sample, roll out, score, keep the best
+:func:`sample_trajectories`, :class:`SamplerConfig`  the hand-made samplers of thesis 5.1
+:class:`MotionLibrary`                             the data-driven sampler (training motion replayed)
+:func:`rollout_recording`                          all rolled-out futures as one recording
+:func:`evaluate_sampled`, :func:`evaluate_direct`  thesis 6.4's evaluation, and the direct baseline
+=================================================  ==============================================
+"""
+
+from hara.anticipation.anticipator import (
+    DEFAULT_HORIZON_S,
+    DEFAULT_TOP_K,
+    HORIZONS_S,
+    AnticipatedActivity,
+    Anticipation,
+    Anticipator,
+    seed_for_time,
+    thesis_sampler,
+)
+from hara.anticipation.rollout import future_times, input_offsets, rollout_recording
+from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_trajectories
+from hara.anticipation.state import Candidate, SceneState, lid_angle, scene_state
+from hara.anticipation.trajectories import Trajectories, cubic_bezier
+
+__all__ = [
+    "ACTIVITIES", "DEFAULT_HORIZON_S", "DEFAULT_TOP_K", "HORIZONS_S", "AnticipatedActivity", "Anticipation",
+    "Anticipator", "Candidate", "SamplerConfig", "SceneState", "Trajectories", "cubic_bezier", "future_times",
+    "input_offsets", "lid_angle", "rollout_recording", "sample_trajectories", "scene_state", "seed_for_time",
+    "thesis_sampler",
+]
+
+
+def __getattr__(name: str) -> object:
+    # The evaluation and the motion library read session files; import them on first use.
+    if name in ("evaluate_sampled", "evaluate_direct", "anticipation_table", "direct_training_set"):
+        from hara.anticipation import evaluate
+
+        return getattr(evaluate, name)
+    if name == "MotionLibrary":
+        from hara.anticipation.datadriven import MotionLibrary
+
+        return MotionLibrary
+    raise AttributeError(f"module 'hara.anticipation' has no attribute {name!r}")

@@ -1,0 +1,256 @@
+"""The anticipator: sample futures, roll them out, score them with a recognizer, keep the best.
+
+>>> from hara.anticipation import Anticipator
+>>> anticipator = Anticipator(model)                       # any recognizer with per-class scores
+>>> result = anticipator.anticipate(recording, time_s=42.0, seed=42_000)
+>>> [(a.label, round(a.score, 2), a.object) for a in result.ranked]
+[('placing', 1.93, 'cup'), ('pouring', 0.71, 'cup'), ('null', 0.2, None)]
+
+One step batches every trajectory into one feature computation and one model call
+(:func:`~hara.anticipation.rollout.rollout_recording`); :meth:`Anticipator.score_one_by_one`
+is the same computation a trajectory at a time, to check the batch against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from hara.anticipation.rollout import future_times, hand_poses, rollout_recording
+from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_trajectories
+from hara.anticipation.state import SceneState, scene_state
+from hara.anticipation.trajectories import MOVES, Trajectories
+from hara.errors import HaraInputError
+from hara.models.base import Recognizer
+from hara.models.inputs import concat_inputs, inputs_from_recording
+from hara.recording import Recording
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: ``sampler(state, rng, times_s, horizon_s, activities) -> Trajectories``.
+Sampler = Callable[[SceneState, np.random.Generator, FloatArray, float, tuple[str, ...]], Trajectories]
+#: The horizons the evaluation is set up for, seconds (any positive one works).
+HORIZONS_S: tuple[float, ...] = (0.5, 1.0, 2.0)
+DEFAULT_HORIZON_S = 1.0
+DEFAULT_TOP_K = 3
+
+
+def thesis_sampler(config: SamplerConfig | None = None) -> Sampler:
+    """The hand-made samplers of thesis 5.1 as a :data:`Sampler` (``config`` default: :class:`SamplerConfig`)."""
+    config = config or SamplerConfig()
+
+    def sample(state: SceneState, rng: np.random.Generator, times_s: FloatArray, horizon_s: float,
+               activities: tuple[str, ...]) -> Trajectories:
+        return sample_trajectories(state, rng, times_s, horizon_s, config, activities)
+
+    return sample
+
+
+@dataclass(frozen=True)
+class AnticipatedActivity:
+    """One of the best futures.
+
+    Attributes
+    ----------
+    label : str
+        In the scoring model's label vocabulary.
+    score : float
+        The model's score of ``label`` for the rolled-out future.
+    object : str or None
+        The object the activity is about (None for null).
+    hand : str or None
+        The moving hand's joint name.
+    times_s : ndarray, shape (F,)
+        Seconds after now.
+    object_poses, hand_poses : ndarray, shape (F, 7), or None
+        The moving object's and the hand's poses (position, quaternion x y z w).
+    label_id : int
+        ``label`` in the model's vocabulary.
+    object_index, hand_index : int
+        ``object`` on the scene's object axis and ``hand`` on the joint axis; -1 for none.
+    """
+
+    label: str
+    score: float
+    object: str | None
+    hand: str | None
+    times_s: FloatArray
+    object_poses: FloatArray | None
+    hand_poses: FloatArray | None
+    label_id: int = -1
+    object_index: int = -1
+    hand_index: int = -1
+
+
+@dataclass(frozen=True)
+class Anticipation:
+    """The outcome of one anticipation step.
+
+    Attributes
+    ----------
+    time_s, horizon_s : float
+    ranked : tuple of AnticipatedActivity
+        The best trajectories, best first (one per label unless the anticipator keeps duplicates).
+    trajectories : Trajectories
+        Every sampled trajectory.
+    label_ids : ndarray of int64, shape (K,)
+        Each trajectory's label in the model's vocabulary.
+    scores : ndarray, shape (K,)
+        Each trajectory's score of its own label.
+    """
+
+    time_s: float
+    horizon_s: float
+    ranked: tuple[AnticipatedActivity, ...]
+    trajectories: Trajectories
+    label_ids: IntArray
+    scores: FloatArray
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(a.label for a in self.ranked)
+
+    def ranked_label_ids(self, *, distinct: bool = True) -> IntArray:
+        """Label ids of all trajectories, best first; with ``distinct`` each label once."""
+        order = np.argsort(-self.scores, kind="stable")
+        ids = self.label_ids[order]
+        if not distinct:
+            return ids
+        _, first = np.unique(ids, return_index=True)
+        return ids[np.sort(first)]
+
+
+class Anticipator:
+    """Anticipates the activity ``horizon_s`` ahead with a recognizer as the scorer.
+
+    Parameters
+    ----------
+    model : Recognizer
+        A fitted recognizer; its per-class scores rank the trajectories.
+    horizon_s : float
+        How far ahead (default 1 s, the thesis's).
+    top_k : int
+        How many futures :attr:`Anticipation.ranked` holds (default 3).
+    sampler : Sampler, optional
+        Default: the thesis's samplers (:func:`thesis_sampler`); or a
+        :class:`~hara.anticipation.datadriven.MotionLibrary`.
+    distinct : bool
+        Rank the best trajectory of each label (default), rather than trajectories, so that
+        the top k are k different activities.
+    """
+
+    def __init__(self, model: Recognizer, *, horizon_s: float = DEFAULT_HORIZON_S, top_k: int = DEFAULT_TOP_K,
+                 sampler: Sampler | None = None, distinct: bool = True) -> None:
+        if not np.isfinite(horizon_s) or horizon_s <= 0:
+            raise HaraInputError(f"The anticipation horizon must be a positive number of seconds. Got {horizon_s!r}.")
+        if top_k < 1:
+            raise HaraInputError(f"top_k must be at least 1. Got {top_k!r}.")
+        if getattr(model, "vocabulary_", None) is None:
+            raise HaraInputError(f"The model {model.name!r} is not fitted; train it before anticipating with it.")
+        self.model = model
+        self.horizon_s = float(horizon_s)
+        self.top_k = int(top_k)
+        self.sampler = sampler or thesis_sampler()
+        self.distinct = distinct
+        vocabulary = model.vocabulary_
+        self._label_of: dict[str, int] = {}
+        for activity in ACTIVITIES:
+            name = vocabulary.background if activity == "null" else activity
+            if name in vocabulary.names:
+                self._label_of[activity] = vocabulary.id(name)
+        self.activities: tuple[str, ...] = tuple(self._label_of)
+        self.times_s = future_times(self.horizon_s)
+
+    def label_ids(self, trajectories: Trajectories) -> IntArray:
+        """The model's label id of each trajectory's activity (a sampler's own labels pass through)."""
+        vocabulary = self.model.vocabulary_
+        return np.array([self._label_of.get(a, vocabulary.id(a) if a in vocabulary.names else -1)
+                         for a in trajectories.activities], dtype=np.int64)
+
+    def sample(self, recording: Recording, time_s: float, rng: np.random.Generator) -> tuple[SceneState, Trajectories]:
+        state = scene_state(recording, time_s)
+        return state, self.sampler(state, rng, self.times_s, self.horizon_s, self.activities)
+
+    def score(self, recording: Recording, state: SceneState, trajectories: Trajectories) -> FloatArray:
+        """Each trajectory's score of its own label, in one feature computation and one model call, shape (K,)."""
+        if len(trajectories) == 0:
+            return np.zeros(0)
+        rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
+        scores = self.model.scores(inputs_from_recording(self.model.input_kind, rolled, sample_times))
+        return self._own(scores, trajectories)
+
+    def score_one_by_one(self, recording: Recording, state: SceneState, trajectories: Trajectories) -> FloatArray:
+        """As :meth:`score`, one rollout and one feature computation per trajectory (the reference path)."""
+        if len(trajectories) == 0:
+            return np.zeros(0)
+        parts = []
+        for k in range(len(trajectories)):
+            rolled, sample_times = rollout_recording(recording, state, trajectories.take([k]), self.horizon_s)
+            parts.append(inputs_from_recording(self.model.input_kind, rolled, sample_times))
+        return self._own(self.model.scores(concat_inputs(parts)), trajectories)
+
+    def _own(self, scores: FloatArray, trajectories: Trajectories) -> FloatArray:
+        ids = self.label_ids(trajectories)
+        own = scores[np.arange(ids.size), np.clip(ids, 0, None)]
+        out: FloatArray = np.where(ids >= 0, own, -np.inf)
+        return out
+
+    def anticipate(self, recording: Recording, time_s: float | None = None, *,
+                   seed: int | np.random.Generator | None = None) -> Anticipation:
+        """The best futures from ``time_s`` (default: the newest frame, as in a live window).
+
+        Parameters
+        ----------
+        recording : Recording
+            A session or live window holding at least the last second before ``time_s``.
+        time_s : float, optional
+        seed : int or numpy.random.Generator, optional
+            Seeds the sampling; the evaluation derives it from the time so that every
+            model scores the same trajectories.
+        """
+        if time_s is None:
+            if len(recording) == 0:
+                raise HaraInputError("The recording has no frames to anticipate from.")
+            time_s = float(recording.times_s[-1])
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        state, trajectories = self.sample(recording, float(time_s), rng)
+        scores = self.score(recording, state, trajectories)
+        return self._result(state, trajectories, scores)
+
+    def _result(self, state: SceneState, trajectories: Trajectories, scores: FloatArray) -> Anticipation:
+        ids = self.label_ids(trajectories)
+        order = np.argsort(-scores, kind="stable")
+        if self.distinct:
+            _, first = np.unique(ids[order], return_index=True)
+            order = order[np.sort(first)]
+        best = order[: self.top_k]
+        hands = hand_poses(state, trajectories.take(best)) if best.size else np.zeros((0,) + trajectories.poses.shape[1:])
+        scene, vocabulary = state.scene, self.model.vocabulary_
+        ranked = []
+        for row, k in enumerate(best):
+            moves = MOVES[int(trajectories.moves[k])]
+            obj, hand = int(trajectories.object_index[k]), int(trajectories.hand[k])
+            ranked.append(AnticipatedActivity(
+                label=vocabulary.names[int(ids[k])],
+                score=float(scores[k]),
+                object=scene.objects[obj].name if obj >= 0 else None,
+                hand=scene.skeleton.joints[hand] if hand >= 0 else None,
+                times_s=self.times_s,
+                object_poses=trajectories.poses[k] if moves == "object" else None,
+                hand_poses=hands[row] if moves != "nothing" else None,
+                label_id=int(ids[k]),
+                object_index=obj,
+                hand_index=hand,
+            ))
+        return Anticipation(time_s=state.time_s, horizon_s=self.horizon_s, ranked=tuple(ranked),
+                            trajectories=trajectories, label_ids=ids, scores=scores)
+
+
+def seed_for_time(time_s: npt.ArrayLike, session: int = 0) -> int:
+    """The evaluation's seed of a sample: from its time (in milliseconds) and its session."""
+    return int(round(float(np.asarray(time_s)) * 1000.0)) + 1_000_003 * int(session)

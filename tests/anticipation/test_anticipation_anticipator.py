@@ -1,0 +1,135 @@
+"""Rollout, batch scoring and the anticipator on small simulated sessions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hara import geometry
+from hara.anticipation import Anticipator, input_offsets, rollout_recording, scene_state, seed_for_time
+from hara.anticipation.rollout import BLOCK_S, future_times
+from hara.anticipation.samplers import sample_trajectories
+from hara.anticipation.trajectories import MOVES
+from hara.errors import HaraInputError
+from hara.features.frames import frame_indices_at
+from hara.models import create
+from hara.models.inputs import concat_inputs, inputs_from_recording
+from hara.recording import align_gaze
+from hara.recording_file import read_recording
+
+
+@pytest.fixture(scope="module")
+def svm(sim_split):
+    return create("svm").fit(sim_split.train)
+
+
+@pytest.fixture(scope="module")
+def session(sim_split):
+    info = sim_split.validation.sessions[int(sim_split.validation.session_ids[0])]
+    return read_recording(info.path)
+
+
+def _busy_time(recording, label):
+    """A time inside a segment of ``label`` (so that a candidate object is in hand)."""
+    segments = recording.labels
+    for start, end, name in zip(segments.starts_s, segments.ends_s, segments.labels, strict=True):
+        if name == label and end - start > 1.0 and start > 2.0:
+            return float(start + 0.5 * (end - start))
+    raise AssertionError(f"no {label} segment")
+
+
+def test_input_offsets_cover_the_svm_lags_and_the_sequence_steps():
+    np.testing.assert_allclose(input_offsets(1.0), np.round(np.arange(0, 11) / 10, 9).tolist()[:8] + [0.75, 0.8, 0.9,
+                                                                                                     1.0])
+    half = input_offsets(0.5)
+    assert half[0] == pytest.approx(-0.5) and half[-1] == pytest.approx(0.5) and 0.0 in half
+
+
+def test_the_rolled_out_recording_moves_the_object_and_hand_and_holds_everything_else(session):
+    t = _busy_time(session, "pouring")
+    state = scene_state(session, t)
+    times = future_times(1.0)
+    trajectories = sample_trajectories(state, np.random.default_rng(0), times, 1.0)
+    assert "pouring" in trajectories.activities
+    rolled, sample_times = rollout_recording(session, state, trajectories, 1.0)
+    np.testing.assert_allclose(sample_times, (np.arange(len(trajectories)) + 1) * BLOCK_S + 1.0)
+    frames = frame_indices_at(rolled.times_s, sample_times)
+    now = frame_indices_at(rolled.times_s, sample_times - 1.0)
+    for k in range(len(trajectories)):
+        end_objects, end_joints = rolled.object_poses[frames[k]], rolled.joint_poses[frames[k]]
+        moved_object = int(trajectories.object_index[k]) if trajectories.moves[k] == MOVES.index("object") else -1
+        if moved_object >= 0:
+            np.testing.assert_allclose(end_objects[moved_object], trajectories.poses[k, -1])
+            hand = int(trajectories.hand[k])
+            grip_now = geometry.compose_poses(geometry.invert_poses(state.objects[moved_object]), state.joints[hand])
+            grip_end = geometry.compose_poses(geometry.invert_poses(end_objects[moved_object]), end_joints[hand])
+            np.testing.assert_allclose(grip_end[:3], grip_now[:3], atol=1e-9)
+        others = [i for i in range(len(state.objects)) if i != moved_object]
+        np.testing.assert_array_equal(end_objects[others], state.objects[others])
+        # The block starts with the real current frame.
+        np.testing.assert_array_equal(rolled.object_poses[now[k]], state.objects)
+    # Gaze is the current gaze on every rolled-out frame.
+    current = align_gaze(session.gaze, [t])
+    aligned = rolled.aligned_gaze
+    assert aligned.valid.all() == bool(current.valid[0])
+    if current.valid[0]:
+        np.testing.assert_allclose(aligned.origins, np.broadcast_to(current.origins[0], aligned.origins.shape))
+
+
+def test_a_short_horizon_reads_the_recorded_past(session):
+    t = _busy_time(session, "placing")
+    state = scene_state(session, t)
+    trajectories = sample_trajectories(state, np.random.default_rng(1), future_times(0.5), 0.5)
+    rolled, sample_times = rollout_recording(session, state, trajectories, 0.5)
+    past = frame_indices_at(rolled.times_s, sample_times[0] - 1.0)  # 0.5 s before now
+    real = frame_indices_at(session.times_s, [t - 0.5])[0]
+    np.testing.assert_array_equal(rolled.object_poses[past], session.object_poses[real])
+    np.testing.assert_array_equal(rolled.joint_poses[past], session.joint_poses[real])
+
+
+@pytest.mark.parametrize("label", ["pouring", "placing", "reaching"])
+def test_batch_scoring_agrees_with_one_trajectory_at_a_time(svm, session, label):
+    anticipator = Anticipator(svm)
+    t = _busy_time(session, label)
+    state, trajectories = anticipator.sample(session, t, np.random.default_rng(2))
+    assert len(trajectories) > 1
+    np.testing.assert_allclose(anticipator.score(session, state, trajectories),
+                               anticipator.score_one_by_one(session, state, trajectories), rtol=1e-6, atol=1e-9)
+    # The LSTMs' raw sequences, too.
+    rolled, times = rollout_recording(session, state, trajectories, 1.0)
+    batch = inputs_from_recording("sequence", rolled, times)
+    single = concat_inputs([inputs_from_recording("sequence", *rollout_recording(session, state,
+                                                                                 trajectories.take([k]), 1.0))
+                            for k in range(len(trajectories))])
+    for field in ("objects", "objects_valid", "joints", "joints_valid", "gaze", "gaze_valid"):
+        np.testing.assert_array_equal(getattr(batch, field), getattr(single, field))
+
+
+def test_anticipation_is_deterministic_given_the_seed_and_ranks_distinct_labels(svm, session):
+    anticipator = Anticipator(svm)
+    t = _busy_time(session, "pouring")
+    a = anticipator.anticipate(session, t, seed=seed_for_time(t))
+    b = anticipator.anticipate(session, t, seed=seed_for_time(t))
+    assert a.labels == b.labels and [x.score for x in a.ranked] == [x.score for x in b.ranked]
+    np.testing.assert_array_equal(np.nan_to_num(a.trajectories.poses), np.nan_to_num(b.trajectories.poses))
+    assert 1 <= len(a.ranked) <= 3 and len(set(a.labels)) == len(a.labels)
+    scores = [x.score for x in a.ranked]
+    assert scores == sorted(scores, reverse=True)
+    assert max(a.scores) == pytest.approx(scores[0])
+    best = a.ranked[0]
+    assert best.times_s.size == future_times(1.0).size
+    if best.object is not None:
+        assert best.object_poses.shape == (best.times_s.size, 7) and best.hand_poses.shape == best.object_poses.shape
+    keep_all = Anticipator(svm, distinct=False, top_k=5).anticipate(session, t, seed=seed_for_time(t))
+    assert [x.score for x in keep_all.ranked] == sorted(a.scores.tolist(), reverse=True)[:5]
+
+
+def test_the_anticipator_refuses_bad_settings(svm, session):
+    with pytest.raises(HaraInputError, match="horizon must be a positive"):
+        Anticipator(svm, horizon_s=0.0)
+    with pytest.raises(HaraInputError, match="top_k must be at least 1"):
+        Anticipator(svm, top_k=0)
+    with pytest.raises(HaraInputError, match="not fitted"):
+        Anticipator(create("svm"))
+    with pytest.raises(HaraInputError, match="no frame at or before"):
+        Anticipator(svm).anticipate(session, -5.0)
