@@ -133,3 +133,25 @@ def test_the_anticipator_refuses_bad_settings(svm, session):
         Anticipator(create("svm"))
     with pytest.raises(HaraInputError, match="no frame at or before"):
         Anticipator(svm).anticipate(session, -5.0)
+
+
+def test_a_direct_prior_weighs_each_trajectory_by_its_label_s_belief(svm, sim_split, session):
+    from hara.anticipation import direct_training_set
+
+    small = {"max_iter": 10, "max_leaf_nodes": 8}
+    scorer = create("hgb", **small).fit(sim_split.train)
+    future = direct_training_set(sim_split.train, 1.0)
+    prior = create("hgb", **small).fit(future)
+    frequencies = np.bincount(future.label_ids, minlength=len(future.vocabulary))
+    weighed = Anticipator(scorer, prior=prior, class_prior=frequencies)
+    plain = Anticipator(scorer)
+    t = _busy_time(session, "placing")
+    state, trajectories = plain.sample(session, t, np.random.default_rng(3))
+    own = plain.score(session, state, trajectories)
+    belief = prior.scores(inputs_from_recording(prior.input_kind, session, [t]))[0]
+    ids = plain.label_ids(trajectories)
+    expected = np.log(own) + np.log(belief[ids]) - np.log(frequencies[ids] / frequencies.sum())
+    np.testing.assert_allclose(weighed.score(session, state, trajectories), expected, rtol=1e-9)
+    np.testing.assert_allclose(weighed.score_one_by_one(session, state, trajectories), expected, rtol=1e-6)
+    with pytest.raises(HaraInputError, match="needs probabilities from both models"):
+        Anticipator(svm, prior=prior)

@@ -38,6 +38,8 @@ Sampler = Callable[[SceneState, np.random.Generator, FloatArray, float, tuple[st
 HORIZONS_S: tuple[float, ...] = (0.5, 1.0, 2.0)
 DEFAULT_HORIZON_S = 1.0
 DEFAULT_TOP_K = 3
+#: Probabilities are floored here before their logarithm.
+_PROBABILITY_FLOOR = 1e-6
 
 
 def thesis_sampler(config: SamplerConfig | None = None) -> Sampler:
@@ -142,10 +144,20 @@ class Anticipator:
     distinct : bool
         Rank the best trajectory of each label (default), rather than trajectories, so that
         the top k are k different activities.
+    prior : Recognizer, optional
+        Not in the thesis: a direct anticipation model (trained on the label ``horizon_s``
+        later, probabilities) whose belief about the future, from the current inputs,
+        weighs each trajectory. Then ``model`` must give probabilities too, and a
+        trajectory of label y scores ``log p_model(y | its future) + log p_prior(y | now)
+        - log class_prior(y)``: the two models' evidence combined as independent, each
+        with the label frequencies divided out once (no weight to tune).
+    class_prior : array_like, shape (L,), optional
+        The label frequencies of the prior's training data (default: uniform).
     """
 
     def __init__(self, model: Recognizer, *, horizon_s: float = DEFAULT_HORIZON_S, top_k: int = DEFAULT_TOP_K,
-                 sampler: Sampler | None = None, distinct: bool = True) -> None:
+                 sampler: Sampler | None = None, distinct: bool = True, prior: Recognizer | None = None,
+                 class_prior: npt.ArrayLike | None = None) -> None:
         if not np.isfinite(horizon_s) or horizon_s <= 0:
             raise HaraInputError(f"The anticipation horizon must be a positive number of seconds. Got {horizon_s!r}.")
         if top_k < 1:
@@ -165,6 +177,21 @@ class Anticipator:
                 self._label_of[activity] = vocabulary.id(name)
         self.activities: tuple[str, ...] = tuple(self._label_of)
         self.times_s = future_times(self.horizon_s)
+        self.prior = prior
+        self._log_class_prior = np.zeros(len(vocabulary))
+        if prior is not None:
+            if model.score_kind != "probability" or prior.score_kind != "probability":
+                raise HaraInputError(f"Weighing trajectories by a prior needs probabilities from both models; "
+                                     f"{model.name!r} gives {model.score_kind} scores and {prior.name!r} "
+                                     f"{prior.score_kind} scores.")
+            if tuple(prior.vocabulary_.names) != tuple(vocabulary.names):
+                raise HaraInputError(f"The prior {prior.name!r} knows the labels {list(prior.vocabulary_.names)}; "
+                                     f"the scorer {list(vocabulary.names)}.")
+            if class_prior is not None:
+                frequencies = np.asarray(class_prior, dtype=np.float64)
+                if frequencies.shape != (len(vocabulary),) or np.any(frequencies < 0) or frequencies.sum() <= 0:
+                    raise HaraInputError(f"class_prior needs {len(vocabulary)} non-negative frequencies.")
+                self._log_class_prior = np.log(np.maximum(frequencies / frequencies.sum(), _PROBABILITY_FLOOR))
 
     def label_ids(self, trajectories: Trajectories) -> IntArray:
         """The model's label id of each trajectory's activity (a sampler's own labels pass through)."""
@@ -182,7 +209,17 @@ class Anticipator:
             return np.zeros(0)
         rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
         scores = self.model.scores(inputs_from_recording(self.model.input_kind, rolled, sample_times))
-        return self._own(scores, trajectories)
+        return self._weighed(recording, state, self._own(scores, trajectories), trajectories)
+
+    def _weighed(self, recording: Recording, state: SceneState, own: FloatArray, trajectories: Trajectories) -> FloatArray:
+        """The own-label scores, combined with the prior's belief when there is a prior."""
+        if self.prior is None:
+            return own
+        belief = self.prior.scores(inputs_from_recording(self.prior.input_kind, recording, [state.time_s]))[0]
+        ids = self.label_ids(trajectories)
+        log_belief = np.log(np.maximum(belief, _PROBABILITY_FLOOR)) - self._log_class_prior
+        out: FloatArray = np.log(np.maximum(own, _PROBABILITY_FLOOR)) + np.where(ids >= 0, log_belief[ids], -np.inf)
+        return out
 
     def score_one_by_one(self, recording: Recording, state: SceneState, trajectories: Trajectories) -> FloatArray:
         """As :meth:`score`, one rollout and one feature computation per trajectory (the reference path)."""
@@ -192,7 +229,8 @@ class Anticipator:
         for k in range(len(trajectories)):
             rolled, sample_times = rollout_recording(recording, state, trajectories.take([k]), self.horizon_s)
             parts.append(inputs_from_recording(self.model.input_kind, rolled, sample_times))
-        return self._own(self.model.scores(concat_inputs(parts)), trajectories)
+        own = self._own(self.model.scores(concat_inputs(parts)), trajectories)
+        return self._weighed(recording, state, own, trajectories)
 
     def _own(self, scores: FloatArray, trajectories: Trajectories) -> FloatArray:
         ids = self.label_ids(trajectories)

@@ -1,0 +1,202 @@
+"""Anticipation experiments end to end: the rows of thesis Table 6.2 and beyond, and their report.
+
+:func:`run_anticipation` evaluates, on one split, every given recognizer as the scorer of the
+thesis's sampled trajectories, then (optionally) the first recognizer with the data-driven
+sampler, and a direct anticipation model trained on the training part; all rows see the
+same validation samples and, where sampled, the same trajectories.
+:func:`write_anticipation_report` writes ``anticipation.md`` with the table, a confusion
+matrix of the top-1 per row (thesis Figure 6.6) and a picture of one anticipation step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator
+from hara.anticipation.evaluate import (
+    DEFAULT_RATE_HZ,
+    AnticipationEvaluation,
+    anticipation_samples,
+    anticipation_table,
+    direct_training_set,
+    evaluate_direct,
+    evaluate_sampled,
+)
+from hara.evaluation.datasets import DatasetSplit
+from hara.models.base import Recognizer, create
+from hara.predictions import Anticipation as AnticipationPredictions
+from hara.predictions import Predictions
+from hara.recording_file import read_recording
+
+#: ``progress(message, done, total)``: the row being computed and the steps done in it.
+RowProgress = Callable[[str, int, int], None]
+#: The direct model trained when none is named.
+DEFAULT_DIRECT_MODEL = "hgb"
+
+
+def run_anticipation(
+    scorers: Sequence[Recognizer],
+    split: DatasetSplit,
+    *,
+    horizon_s: float = DEFAULT_HORIZON_S,
+    top_k: int = DEFAULT_TOP_K,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    data_driven: bool = True,
+    direct_model: str | None = DEFAULT_DIRECT_MODEL,
+    progress: RowProgress | None = None,
+) -> list[AnticipationEvaluation]:
+    """Every row of the anticipation table on ``split`` (see the module docstring).
+
+    Parameters
+    ----------
+    scorers : sequence of Recognizer
+        Fitted recognizers with per-class scores, one row each with the thesis's samplers.
+    split : DatasetSplit
+        The training part feeds the data-driven sampler and the direct model; the
+        validation part is evaluated.
+    horizon_s, top_k, rate_hz : float, int, float
+    data_driven : bool
+        Add the row of the first scorer with the data-driven sampler.
+    direct_model : str or None
+        The recognizer (registry name) trained as the direct model; None adds no such row.
+        When it gives probabilities, every scorer that does as well gets a further row
+        with the direct model as the prior of its trajectories (see :class:`Anticipator`).
+    progress : callable, optional
+    """
+    from hara.anticipation.datadriven import MotionLibrary
+
+    samples = anticipation_samples(split.validation, horizon_s=horizon_s, rate_hz=rate_hz)
+    rows: list[AnticipationEvaluation] = []
+
+    def bar(name: str) -> Callable[[int, int], None] | None:
+        if progress is None:
+            return None
+        return lambda done, total: progress(name, done, total)
+
+    for model in scorers:
+        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k)
+        rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, progress=bar(model.name)))
+    if data_driven and scorers:
+        model = scorers[0]
+        name = f"{model.name} + data-driven sampler"
+        if progress is not None:
+            progress(f"{name}: motion library", 0, len(samples))
+        times = Anticipator(model, horizon_s=horizon_s).times_s
+        library = MotionLibrary.from_dataset(split.train, times, horizon_s)
+        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=library)
+        rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=name, progress=bar(name)))
+    if direct_model is not None:
+        name = f"direct {direct_model}"
+        if progress is not None:
+            progress(f"{name}: training", 0, len(samples))
+        start = time.perf_counter()
+        future = direct_training_set(split.train, horizon_s)
+        direct = create(direct_model).fit(future)
+        rows.append(evaluate_direct(direct, split.validation, horizon_s=horizon_s, top_k=top_k, samples=samples,
+                                    name=name, fit_s=time.perf_counter() - start))
+        if direct.score_kind == "probability":
+            frequencies = np.bincount(future.label_ids, minlength=len(future.vocabulary))
+            for model in (m for m in scorers if m.score_kind == "probability"):
+                weighed = f"{model.name} x {name} prior"
+                anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, prior=direct,
+                                          class_prior=frequencies)
+                rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=weighed,
+                                             progress=bar(weighed)))
+    return rows
+
+
+def results_json(rows: Sequence[AnticipationEvaluation]) -> dict[str, Any]:
+    """``{row name: fields}`` as in `hara anticipate --json` and `hara demo`'s ``anticipation``."""
+    return {row.name: row.to_dict() for row in rows}
+
+
+def session_predictions(row: AnticipationEvaluation, split: DatasetSplit, session: int) -> Predictions:
+    """One session's anticipated top-k trajectories of a sampled row, as a predictions file holds them."""
+    keep = np.flatnonzero(row.samples.session_ids == session)
+    recording_scene = read_recording(split.validation.sessions[session].path).scene
+    anticipation = AnticipationPredictions(
+        times_s=row.samples.times_s[keep],
+        step_times_s=row.step_times_s,
+        label_ids=row.ranked_ids[keep],
+        scores=row.ranked_scores[keep],
+        object_index=row.ranked_objects[keep],
+        joint_index=row.ranked_joints[keep],
+        trajectories=row.ranked_poses[keep],
+    )
+    return Predictions(vocabulary=row.vocabulary, model=row.name, anticipation=anticipation,
+                       object_names=recording_scene.object_names, joint_names=recording_scene.skeleton.joints,
+                       score_kind="decision", session=split.validation.sessions[session].name)
+
+
+def _example_step(row: AnticipationEvaluation) -> int | None:
+    """A step worth a picture: top-1 right, a non-background label, and an object moving."""
+    background = row.vocabulary.background_id
+    good = (row.ranked_ids[:, 0] == row.true_ids) & (row.true_ids != background) & (row.ranked_objects[:, 0] >= 0)
+    for preferred in ("pouring", "drinking", "placing", "scrubbing"):
+        if preferred in row.vocabulary.names:
+            match = np.flatnonzero(good & (row.true_ids == row.vocabulary.id(preferred)))
+            if match.size:
+                return int(match[match.size // 2])
+    found = np.flatnonzero(good)
+    return int(found[0]) if found.size else None
+
+
+def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEvaluation], split: DatasetSplit, *,
+                              title: str = "hara anticipation report", preamble: str = "") -> list[Path]:
+    """Write ``anticipation.md``, a confusion PNG per row and an example step's snapshot.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from hara.evaluation.report import plot_confusion
+    from hara.viz.snapshot import save_snapshot
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    if not rows:
+        return written
+    horizon = rows[0].horizon_s
+    sections = [f"# {title}", preamble,
+                f"## Anticipation {horizon:g} s ahead (thesis Table 6.2)",
+                f"{len(rows[0].true_ids)} validation samples at 1 Hz. Top-3 accuracy: the true label {horizon:g} s "
+                "later is among the three best labels; top-1 macro F1 and per-class F1 of the best label; latency "
+                "of one step (sampling, rollout, features, scoring) on one core, milliseconds.",
+                anticipation_table(rows),
+                "Top-3 accuracy counted over the three best trajectories (labels may repeat; the thesis's count): "
+                + ", ".join(f"{r.name} {r.top_k_accuracy(trajectories=True):.3f}" for r in rows
+                            if r.method == "sampled") + "."]
+    figures = []
+    for row in rows:
+        slug = row.name.replace(" + ", "_").replace(" ", "_")
+        png = out / f"anticipation_confusion_{slug}.png"
+        plot_confusion(row.top1.confusion, row.vocabulary, png,
+                       title=f"{row.name}: top-1 macro F1 {row.top1.macro_f1:.3f}")
+        written.append(png)
+        figures.append(f"![{row.name}]({png.name})")
+    sampled = [r for r in rows if r.method == "sampled"]
+    if sampled:
+        best = max(sampled, key=lambda r: r.top_k_accuracy())
+        step = _example_step(best)
+        if step is not None:
+            session = int(best.samples.session_ids[step])
+            time_s = float(best.samples.times_s[step])
+            recording = read_recording(split.validation.sessions[session].path)
+            png = out / "anticipation_example.png"
+            save_snapshot(png, recording, time_s, force=True, predictions=session_predictions(best, split, session),
+                          window_s=4.0, title=f"{best.name}: {split.validation.sessions[session].name}")
+            written.append(png)
+            figures.insert(0, f"One step of {best.name} at {time_s:.0f} s: the three best trajectories in their "
+                              f"labels' colours.\n\n![example]({png.name})")
+    sections += ["## Figures", *figures]
+    report = out / "anticipation.md"
+    report.write_text("\n\n".join(s for s in sections if s) + "\n", encoding="utf-8")
+    written.append(report)
+    return written

@@ -1,0 +1,99 @@
+"""`hara anticipate`: the activity a second ahead, evaluated as thesis 6.4 does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+
+from hara.cli.app import app, write_json
+from hara.cli.recognition import _data_options, _json_option, _progress, _split
+from hara.errors import HaraInputError
+
+if TYPE_CHECKING:
+    from hara.anticipation.evaluate import AnticipationEvaluation
+    from hara.evaluation.datasets import DatasetSplit
+
+
+@app.command()
+@click.option("--model", "model_files", required=True, multiple=True, type=click.Path(path_type=Path),
+              help="A model file (hara train) to score the sampled trajectories with; may be repeated, one "
+                   "row each.")
+@_data_options
+@click.option("--horizon", "horizon_s", type=click.FloatRange(min=0.1, max=5.0), default=1.0, show_default=True,
+              help="How far ahead to anticipate, seconds (0.5, 1 and 2 are the usual ones).")
+@click.option("--top-k", type=click.IntRange(min=1), default=3, show_default=True,
+              help="How many futures count as anticipated (top-k accuracy).")
+@click.option("--every", "every_s", type=click.FloatRange(min=0.1), default=1.0, show_default=True,
+              help="Seconds between evaluated validation samples (the thesis: 1).")
+@click.option("--data-driven/--no-data-driven", default=True, show_default=True,
+              help="Add a row for the first model with the data-driven sampler (training motion replayed).")
+@click.option("--direct", "direct_model", default="hgb", show_default=True,
+              help="Add a row for a direct model of this kind (trained on the training part to predict the label "
+                   "HORIZON ahead); 'none' for no such row.")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write anticipation.md with confusion matrices and an example step to this folder.")
+@click.option("--predictions", "predictions_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write the first model's anticipated top-k trajectories per validation session to this folder "
+                   "(SESSION.anticipation.h5, for `hara view --predictions` and `hara snapshot --predictions`).")
+@click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
+@_json_option
+def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str | None,
+               train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
+               no_cache: bool, horizon_s: float, top_k: int, every_s: float, data_driven: bool, direct_model: str,
+               report_dir: Path | None, predictions_dir: Path | None, force: bool, json_out: Path | None) -> None:
+    """Anticipate the activity HORIZON seconds ahead on the validation split and score it (thesis Table 6.2).
+
+    Per validation sample (one a second), trajectories are sampled for every activity the
+    current state allows, rolled out, and scored by each model; the three best labels are
+    compared with the true label HORIZON later. Every model sees the same trajectories.
+    Prints top-3 accuracy, top-1 macro and per-class F1, and the latency of one step.
+    """
+    from hara.anticipation.evaluate import anticipation_table
+    from hara.anticipation.report import results_json, run_anticipation, write_anticipation_report
+    from hara.models import create, load_model
+
+    models = [load_model(path) for path in model_files]
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise HaraInputError(f"Two model files hold the same model ({', '.join(names)}); give each kind once.")
+    direct = None if direct_model.lower() == "none" else direct_model
+    if direct is not None:
+        create(direct)  # an unknown name fails before the work
+    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+                    cache_dir=cache_dir, no_cache=no_cache, default=models[0].training_.get("split"))
+    for path, model in zip(model_files, models, strict=True):
+        try:
+            model.check_inputs(result.validation)
+        except HaraInputError as exc:
+            raise HaraInputError(f"{path}: {exc}") from None
+    with _progress("anticipating", "step") as bar:
+        rows = run_anticipation(models, result, horizon_s=horizon_s, top_k=top_k, rate_hz=1.0 / every_s,
+                                data_driven=data_driven, direct_model=direct,
+                                progress=lambda message, done, total: bar(done, total))
+    click.echo(anticipation_table(rows))
+    if report_dir is not None:
+        written = write_anticipation_report(report_dir, rows, result, title="hara anticipate")
+        click.echo(f"wrote {len(written)} report files to {report_dir}")
+    if predictions_dir is not None:
+        _write_predictions(predictions_dir, rows[0], result, force=force)
+    if json_out is not None:
+        write_json(json_out, {"models": [str(p) for p in model_files], "split": result.how,
+                              "anticipation": results_json(rows)})
+
+
+def _write_predictions(folder: Path, row: AnticipationEvaluation, split: DatasetSplit, *, force: bool) -> None:
+    import numpy as np
+
+    from hara.anticipation.report import session_predictions
+    from hara.predictions import write_predictions
+
+    if folder.exists() and not folder.is_dir():
+        raise HaraInputError(f"{folder}: is a file; --predictions needs a folder.")
+    folder.mkdir(parents=True, exist_ok=True)
+    sessions = [int(i) for i in np.unique(row.samples.session_ids)]
+    for index in sessions:
+        name = split.validation.sessions[index].name
+        write_predictions(folder / f"{name}.anticipation.h5", session_predictions(row, split, index), force=force)
+    click.echo(f"wrote the anticipations of {row.name} for {len(sessions)} sessions to {folder}")

@@ -1,0 +1,139 @@
+"""Thesis 6.4's evaluation: samples at 1 Hz, future labels, top-k counting, direct models, the motion library."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hara.anticipation import Anticipator
+from hara.anticipation.datadriven import MotionLibrary
+from hara.anticipation.evaluate import (
+    AnticipationEvaluation,
+    AnticipationSamples,
+    anticipation_samples,
+    anticipation_table,
+    direct_training_set,
+    evaluate_direct,
+    evaluate_sampled,
+    future_label_rows,
+)
+from hara.anticipation.state import scene_state
+from hara.anticipation.trajectories import MOVES
+from hara.errors import HaraInputError
+from hara.evaluation.datasets import Dataset, SessionInfo
+from hara.features.frames import frame_indices_at
+from hara.labels import LabelVocabulary
+from hara.models import create
+from hara.recording_file import read_recording
+
+VOCABULARY = LabelVocabulary(("null", "reaching", "placing"), "null")
+
+
+def _dataset(times_by_session, labels_by_session):
+    ids = np.concatenate([np.full(len(t), i) for i, t in enumerate(times_by_session)])
+    return Dataset(vocabulary=VOCABULARY, sessions=tuple(SessionInfo(f"s{i}") for i in range(len(times_by_session))),
+                   session_ids=ids, times_s=np.concatenate(times_by_session),
+                   label_ids=np.concatenate(labels_by_session))
+
+
+def test_future_rows_stay_in_their_session_and_samples_lie_on_the_1_hz_grid():
+    times = [np.round(np.arange(20, 45) / 10, 6), np.round(np.arange(0, 12) / 10, 6)]
+    labels = [np.arange(25) % 3, np.arange(12) % 3]
+    data = _dataset(times, labels)
+    future = future_label_rows(data, 1.0)
+    assert future[0] == 10 and data.times_s[future[0]] == pytest.approx(3.0)
+    assert (future[:25] < 25).all() and future[15] == -1 and future[14] == 24
+    assert future[25] == 35 and future[26] == 36 and future[27] == -1
+    samples = anticipation_samples(data)
+    np.testing.assert_allclose(samples.times_s, [2.0, 3.0, 0.0])
+    np.testing.assert_array_equal(samples.session_ids, [0, 0, 1])
+    np.testing.assert_array_equal(samples.future_label_ids, data.label_ids[future[samples.rows]])
+    with pytest.raises(HaraInputError, match="too short"):
+        anticipation_samples(data, horizon_s=5.0)
+
+
+def test_the_direct_training_set_carries_the_label_a_horizon_later():
+    data = _dataset([np.round(np.arange(0, 30) / 10, 6)], [np.repeat([0, 1, 2], 10)])
+    direct = direct_training_set(data, 1.0)
+    assert len(direct) == 20
+    np.testing.assert_array_equal(direct.label_ids, np.repeat([1, 2], 10))
+    np.testing.assert_allclose(direct.times_s, data.times_s[:20])
+
+
+def test_top_k_counting_and_json_fields():
+    truth = np.array([0, 1, 2, 1])
+    ranked = np.array([[0, 1, -1], [2, 0, 1], [1, 0, -1], [0, 2, -1]])
+    by_trajectory = np.array([[0, 0, 1], [2, 2, 2], [1, 1, 0], [0, 2, 2]])
+    samples = AnticipationSamples(np.zeros(4, dtype=np.int64), np.arange(4.0), truth, np.arange(4))
+    row = AnticipationEvaluation(
+        name="x", method="sampled", vocabulary=VOCABULARY, horizon_s=1.0, true_ids=truth, ranked_ids=ranked,
+        trajectory_ranked_ids=by_trajectory, latency_s=np.array([0.010, 0.020, 0.030, 0.040]),
+        trajectories_per_step=np.array([6, 6, 7, 7]), samples=samples, ranked_scores=np.zeros((4, 3)),
+        ranked_objects=np.full((4, 3), -1), ranked_joints=np.full((4, 3), -1),
+        ranked_poses=np.full((4, 3, 2, 7), np.nan), step_times_s=np.array([0.5, 1.0]))
+    assert row.top_k_accuracy() == pytest.approx(0.5)
+    assert row.top_k_accuracy(trajectories=True) == pytest.approx(0.25)
+    data = row.to_dict()
+    assert data["top3_accuracy"] == pytest.approx(0.5) and data["top3_accuracy_trajectories"] == pytest.approx(0.25)
+    # top-1: [0, 2, 1, 0] against [0, 1, 2, 1]: only null right.
+    assert data["per_class_f1"] == {"null": pytest.approx(2 / 3), "reaching": 0.0, "placing": 0.0}
+    assert data["top1_macro_f1"] == pytest.approx(2 / 9)
+    assert data["latency_ms"]["p50"] == pytest.approx(25.0) and data["latency_ms"]["p99"] == pytest.approx(39.7)
+    assert data["mean_trajectories"] == pytest.approx(6.5) and data["n_samples"] == 4
+    table = anticipation_table([row])
+    assert "| x | 0.500 | 0.222 | 0.67 | 0.00 | 0.00 | 25.0 |" in table
+
+
+@pytest.fixture(scope="module")
+def svm(sim_split):
+    return create("svm").fit(sim_split.train)
+
+
+def test_sampled_and_direct_rows_on_simulated_sessions(svm, sim_split):
+    samples = anticipation_samples(sim_split.validation)
+    assert len(samples) >= 20
+    row = evaluate_sampled(Anticipator(svm), sim_split.validation, samples=samples)
+    data = row.to_dict()
+    assert 0.0 <= data["top1_macro_f1"] <= 1.0 and 0.0 <= data["top3_accuracy"] <= 1.0
+    assert data["top3_accuracy"] >= data["top3_accuracy_trajectories"] - 1e-12
+    assert (row.trajectories_per_step >= 2).all()  # at least one activity and null, always
+    filled = row.ranked_ids >= 0
+    assert filled[:, 0].all() and np.all(np.isfinite(row.ranked_scores[filled]))
+    moved = (row.ranked_objects >= 0) | (row.ranked_joints >= 0)
+    assert np.isfinite(row.ranked_poses[moved]).all()
+    again = evaluate_sampled(Anticipator(svm), sim_split.validation, samples=samples)
+    np.testing.assert_array_equal(again.ranked_ids, row.ranked_ids)  # seeds come from the sample times
+    direct = create("hgb", max_iter=10, max_leaf_nodes=8).fit(direct_training_set(sim_split.train, 1.0))
+    direct_row = evaluate_direct(direct, sim_split.validation, samples=samples)
+    assert direct_row.method == "direct" and (direct_row.ranked_ids >= 0).all()
+    assert len(set(map(tuple, np.sort(direct_row.ranked_ids, axis=1)))) >= 1
+    assert np.all(np.diff(direct_row.ranked_scores, axis=1) <= 0)
+    with pytest.raises(HaraInputError, match="trained with the labels"):
+        other = Dataset(vocabulary=VOCABULARY, sessions=sim_split.validation.sessions,
+                        session_ids=sim_split.validation.session_ids[:3], times_s=sim_split.validation.times_s[:3],
+                        label_ids=np.zeros(3, dtype=np.int64))
+        evaluate_sampled(Anticipator(svm), other)
+
+
+def test_the_motion_library_replays_a_training_state_s_own_future(svm, sim_split):
+    anticipator = Anticipator(svm)
+    library = MotionLibrary.from_dataset(sim_split.train, anticipator.times_s, 1.0, neighbours=5)
+    assert len(library) > 100 and library.descriptors.shape[0] == len(library)
+    train = sim_split.train
+    # A training moment where an object is carried: its own stored future comes back first.
+    carried = np.flatnonzero(library.moves == MOVES.index("object"))
+    assert carried.size
+    row = int(carried[carried.size // 2])
+    session, t = int(library.source_sessions[row]), float(library.source_times_s[row])
+    recording = read_recording(train.sessions[session].path)
+    state = scene_state(recording, t)
+    trajectories = library(state, np.random.default_rng(0), anticipator.times_s, 1.0, anticipator.activities)
+    assert trajectories.activities[-1] == "null" and len(trajectories) == 6
+    assert library.nearest(library.descriptors[row], 1)[0] == row
+    assert trajectories.activities[0] == library.activities[row]
+    obj = int(library.object_index[row])
+    assert trajectories.moves[0] == MOVES.index("object") and trajectories.object_index[0] == obj
+    later = recording.object_poses[frame_indices_at(recording.times_s, [t + 1.0])[0]]
+    np.testing.assert_allclose(trajectories.poses[0, -1, :3], later[obj, :3], atol=1e-4)
+    with pytest.raises(HaraInputError, match="holds 1 s of motion"):
+        library(state, np.random.default_rng(0), anticipator.times_s[:3], 0.3, anticipator.activities)
