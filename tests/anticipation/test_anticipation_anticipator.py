@@ -136,7 +136,7 @@ def test_the_anticipator_refuses_bad_settings(svm, session):
 
 
 def test_a_direct_prior_weighs_each_trajectory_by_its_label_s_belief(svm, sim_split, session):
-    from hara.anticipation import direct_training_set
+    from hara.evaluation.anticipation import direct_training_set
 
     small = {"max_iter": 10, "max_leaf_nodes": 8}
     scorer = create("hgb", **small).fit(sim_split.train)

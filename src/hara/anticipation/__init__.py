@@ -1,12 +1,13 @@
 """Anticipation: the activity about a second ahead, from sampled futures scored by a recognizer.
 
-=================================================  ==============================================
-:class:`Anticipator`                               one step: sample, roll out, score, keep the best
-:func:`sample_trajectories`, :class:`SamplerConfig`  the hand-made samplers of thesis 5.1
-:class:`MotionLibrary`                             the data-driven sampler (training motion replayed)
-:func:`rollout_recording`                          all rolled-out futures as one recording
-:func:`evaluate_sampled`, :func:`evaluate_direct`  thesis 6.4's evaluation, and the direct baseline
-=================================================  ==============================================
+====================================================  ==================================================
+:class:`Anticipator`                                  one step: sample, roll out, score, keep the best
+:func:`sample_trajectories`, :class:`SamplerConfig`   the hand-made samplers of thesis 5.1
+:class:`MotionLibrary`                                the data-driven sampler (training motion replayed)
+:func:`rollout_recording`                             all rolled-out futures as one recording
+====================================================  ==================================================
+
+The evaluation of thesis 6.4 (and the direct baseline) is :mod:`hara.evaluation.anticipation`.
 """
 
 from hara.anticipation.anticipator import (
@@ -33,11 +34,7 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    # The evaluation and the motion library read session files; import them on first use.
-    if name in ("evaluate_sampled", "evaluate_direct", "anticipation_table", "direct_training_set"):
-        from hara.anticipation import evaluate
-
-        return getattr(evaluate, name)
+    # The motion library reads session files; import it on first use.
     if name == "MotionLibrary":
         from hara.anticipation.datadriven import MotionLibrary
 

@@ -15,6 +15,7 @@ scores them as it scores the hand-made ones, and the null trajectory is always a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -25,10 +26,12 @@ from hara.anticipation.samplers import null_trajectory
 from hara.anticipation.state import HOLD_DISTANCE_M, MOTION_LOOKBACK_S, SceneState
 from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset
 from hara.features.frames import frame_indices_at
 from hara.recording_file import read_recording
 from hara.scene import Scene
+
+if TYPE_CHECKING:
+    from hara.evaluation.datasets import Dataset
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -36,6 +39,26 @@ IntArray = NDArray[np.int64]
 DEFAULT_NEIGHBOURS = 40
 #: An object counts as moved along when its centre travels at least this far within the horizon, metres.
 MOVED_M = 0.03
+
+
+def future_rows(session_ids: npt.ArrayLike, times_s: npt.ArrayLike, horizon_s: float) -> IntArray:
+    """For each sample the row of the same session's sample ``horizon_s`` later, -1 where there is none.
+
+    Samples of a session lie on a regular grid in time order (a dataset's 10 Hz samples);
+    a sample within half a grid step of ``time + horizon_s`` counts.
+    """
+    sessions = np.asarray(session_ids, dtype=np.int64)
+    times_all = np.asarray(times_s, dtype=np.float64)
+    out = np.full(times_all.size, -1, dtype=np.int64)
+    step = float(np.median(np.diff(times_all))) if times_all.size > 1 else 0.1
+    for session in np.unique(sessions):
+        rows = np.flatnonzero(sessions == session)
+        times = times_all[rows]
+        target = times + horizon_s
+        index = np.clip(np.searchsorted(times, target - step / 2), 0, times.size - 1)
+        found = np.abs(times[index] - target) <= step / 2
+        out[rows[found]] = rows[index[found]]
+    return out
 
 
 def state_descriptors(scene: Scene, objects: npt.ArrayLike, objects_before: npt.ArrayLike, joints: npt.ArrayLike,
@@ -112,10 +135,8 @@ class MotionLibrary:
         HaraInputError
             When no training sample has a label ``horizon_s`` later, or sessions differ in scene objects.
         """
-        from hara.anticipation.evaluate import future_label_rows
-
         times = np.asarray(times_s, dtype=np.float64)
-        future = future_label_rows(train, horizon_s)
+        future = future_rows(train.session_ids, train.times_s, horizon_s)
         parts: list[tuple[FloatArray, list[str], IntArray, IntArray, IntArray, FloatArray, FloatArray]] = []
         sources: list[IntArray] = []
         scene: Scene | None = None

@@ -12,7 +12,7 @@ from hara.cli.recognition import _data_options, _json_option, _progress, _split
 from hara.errors import HaraInputError
 
 if TYPE_CHECKING:
-    from hara.anticipation.evaluate import AnticipationEvaluation
+    from hara.evaluation.anticipation import AnticipationEvaluation
     from hara.evaluation.datasets import DatasetSplit
 
 
@@ -50,8 +50,8 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
     compared with the true label HORIZON later. Every model sees the same trajectories.
     Prints top-3 accuracy, top-1 macro and per-class F1, and the latency of one step.
     """
-    from hara.anticipation.evaluate import anticipation_table
-    from hara.anticipation.report import results_json, run_anticipation, write_anticipation_report
+    from hara.evaluation.anticipation import anticipation_table
+    from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
     from hara.models import create, load_model
 
     models = [load_model(path) for path in model_files]
@@ -86,7 +86,7 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
 def _write_predictions(folder: Path, row: AnticipationEvaluation, split: DatasetSplit, *, force: bool) -> None:
     import numpy as np
 
-    from hara.anticipation.report import session_predictions
+    from hara.evaluation.anticipation_report import session_predictions
     from hara.predictions import write_predictions
 
     if folder.exists() and not folder.is_dir():

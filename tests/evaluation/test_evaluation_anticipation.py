@@ -7,7 +7,10 @@ import pytest
 
 from hara.anticipation import Anticipator
 from hara.anticipation.datadriven import MotionLibrary
-from hara.anticipation.evaluate import (
+from hara.anticipation.state import scene_state
+from hara.anticipation.trajectories import MOVES
+from hara.errors import HaraInputError
+from hara.evaluation.anticipation import (
     AnticipationEvaluation,
     AnticipationSamples,
     anticipation_samples,
@@ -17,9 +20,6 @@ from hara.anticipation.evaluate import (
     evaluate_sampled,
     future_label_rows,
 )
-from hara.anticipation.state import scene_state
-from hara.anticipation.trajectories import MOVES
-from hara.errors import HaraInputError
 from hara.evaluation.datasets import Dataset, SessionInfo
 from hara.features.frames import frame_indices_at
 from hara.labels import LabelVocabulary

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipation, Anticipator, seed_for_time
+from hara.anticipation.datadriven import future_rows
 from hara.anticipation.rollout import future_times
 from hara.errors import HaraInputError
 from hara.evaluation.datasets import Dataset
@@ -64,16 +65,7 @@ class AnticipationSamples:
 
 def future_label_rows(dataset: Dataset, horizon_s: float) -> IntArray:
     """For each sample the row of the same session's sample ``horizon_s`` later, -1 where there is none."""
-    out = np.full(len(dataset), -1, dtype=np.int64)
-    step = float(np.median(np.diff(dataset.times_s))) if len(dataset) > 1 else 0.1
-    for session in np.unique(dataset.session_ids):
-        rows = np.flatnonzero(dataset.session_ids == session)
-        times = dataset.times_s[rows]
-        target = times + horizon_s
-        index = np.clip(np.searchsorted(times, target - step / 2), 0, times.size - 1)
-        found = np.abs(times[index] - target) <= step / 2
-        out[rows[found]] = rows[index[found]]
-    return out
+    return future_rows(dataset.session_ids, dataset.times_s, horizon_s)
 
 
 def anticipation_samples(dataset: Dataset, *, horizon_s: float = DEFAULT_HORIZON_S,

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator
-from hara.anticipation.evaluate import (
+from hara.evaluation.anticipation import (
     DEFAULT_RATE_HZ,
     AnticipationEvaluation,
     anticipation_samples,
