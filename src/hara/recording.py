@@ -236,20 +236,24 @@ class Recording:
     # Slicing: the same object for a whole file and a live window
 
     def window(self, start_s: float, end_s: float) -> Recording:
-        """Frames with ``start_s <= t < end_s`` and gaze samples in the same span (times unchanged)."""
-        frames = (self.times_s >= start_s) & (self.times_s < end_s)
-        samples = (self.gaze.times_s >= start_s) & (self.gaze.times_s < end_s)
+        """Frames with ``start_s <= t < end_s`` and gaze samples in the same span (times unchanged).
+
+        Found by binary search (frame and gaze times are sorted), so a short window of a long
+        session costs what the window holds; the arrays are copies.
+        """
+        frames = slice(*np.searchsorted(self.times_s, [start_s, end_s], side="left"))
+        samples = slice(*np.searchsorted(self.gaze.times_s, [start_s, end_s], side="left"))
         gaze = GazeStream(
-            self.gaze.times_s[samples],
-            self.gaze.origins[samples],
-            self.gaze.far_points[samples],
-            self.gaze.confidence[samples],
+            self.gaze.times_s[samples].copy(),
+            self.gaze.origins[samples].copy(),
+            self.gaze.far_points[samples].copy(),
+            self.gaze.confidence[samples].copy(),
         )
         return dataclasses.replace(
             self,
-            times_s=self.times_s[frames],
-            object_poses=self.object_poses[frames],
-            joint_poses=self.joint_poses[frames],
+            times_s=self.times_s[frames].copy(),
+            object_poses=self.object_poses[frames].copy(),
+            joint_poses=self.joint_poses[frames].copy(),
             gaze=gaze,
         )
 

@@ -131,3 +131,11 @@ def test_demo_writes_results_and_report(capsys, tmp_path):
     assert "| svm_nogaze |" in out
     report = (out_dir / "report.md").read_text()
     assert "confusion_svm.png" in report and (out_dir / "timeline_svm_nogaze.png").exists()
+    anticipation = results["anticipation"]
+    assert set(anticipation) == {"svm", "svm_nogaze", "svm + data-driven sampler", "direct hgb"}
+    for entry in anticipation.values():
+        assert 0.0 <= entry["top3_accuracy"] <= 1.0 and 0.0 <= entry["top1_macro_f1"] <= 1.0
+        assert set(entry["per_class_f1"]) == set(results["recognition"]["svm"]["per_class_f1"])
+        assert entry["latency_ms"]["p50"] <= entry["latency_ms"]["p95"] <= entry["latency_ms"]["p99"]
+    assert "Anticipation 1 s ahead" in out and "| direct hgb |" in out
+    assert "anticipation.md" in report and (out_dir / "anticipation_confusion_svm.png").exists()

@@ -25,8 +25,9 @@ from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_traject
 from hara.anticipation.state import SceneState, scene_state
 from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.errors import HaraInputError
+from hara.features.frames import FRAME_TIME_TOLERANCE_S
 from hara.models.base import Recognizer
-from hara.models.inputs import concat_inputs, inputs_from_recording
+from hara.models.inputs import ModelInputs, concat_inputs, inputs_from_recording
 from hara.recording import Recording
 
 FloatArray = NDArray[np.float64]
@@ -38,6 +39,8 @@ Sampler = Callable[[SceneState, np.random.Generator, FloatArray, float, tuple[st
 HORIZONS_S: tuple[float, ...] = (0.5, 1.0, 2.0)
 DEFAULT_HORIZON_S = 1.0
 DEFAULT_TOP_K = 3
+#: How far back the inputs at one time read (1 s of changes or sequence, and some slack), seconds.
+INPUT_REACH_S = 1.2
 #: Probabilities are floored here before their logarithm.
 _PROBABILITY_FLOOR = 1e-6
 
@@ -215,7 +218,7 @@ class Anticipator:
         """The own-label scores, combined with the prior's belief when there is a prior."""
         if self.prior is None:
             return own
-        belief = self.prior.scores(inputs_from_recording(self.prior.input_kind, recording, [state.time_s]))[0]
+        belief = self.prior.scores(current_inputs(self.prior, recording, state.time_s))[0]
         ids = self.label_ids(trajectories)
         log_belief = np.log(np.maximum(belief, _PROBABILITY_FLOOR)) - self._log_class_prior
         out: FloatArray = np.log(np.maximum(own, _PROBABILITY_FLOOR)) + np.where(ids >= 0, log_belief[ids], -np.inf)
@@ -287,6 +290,12 @@ class Anticipator:
             ))
         return Anticipation(time_s=state.time_s, horizon_s=self.horizon_s, ranked=tuple(ranked),
                             trajectories=trajectories, label_ids=ids, scores=scores)
+
+
+def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> ModelInputs:
+    """``model``'s inputs at ``time_s`` from the last :data:`INPUT_REACH_S` of ``recording`` (a live window's worth)."""
+    window = recording.window(time_s - INPUT_REACH_S, time_s + FRAME_TIME_TOLERANCE_S)
+    return inputs_from_recording(model.input_kind, window, [time_s])
 
 
 def seed_for_time(time_s: npt.ArrayLike, session: int = 0) -> int:

@@ -351,15 +351,18 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
               help="Minutes of simulated activity per seed [default: 20].")
 @click.option("--sessions", type=click.IntRange(min=1), default=None, help="Sessions per seed [default: 4].")
 @click.option("--models", default=None, help="Comma-separated models [default: svm,svm_nogaze,hgb].")
+@click.option("--anticipation/--no-anticipation", default=True, show_default=True,
+              help="Also anticipate 1 s ahead with the trained models (hara anticipate's rows).")
 @_json_option
 def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None, models: str | None,
-         json_out: Path | None) -> None:
+         anticipation: bool, json_out: Path | None) -> None:
     """Simulate labeled sessions, train and evaluate svm, svm_nogaze and hgb (gradient-boosted trees),
-    print the results table and write OUT/results.json and OUT/report.md with figures."""
+    anticipate 1 s ahead with them, print the results tables and write OUT/results.json, OUT/report.md
+    and OUT/anticipation.md with figures."""
     from hara.evaluation.demo import DEFAULT_MODELS, run_demo
 
     chosen = tuple(m.strip() for m in models.split(",") if m.strip()) if models else DEFAULT_MODELS
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = {"anticipation": anticipation}
     if minutes is not None:
         kwargs["minutes"] = minutes
     if sessions is not None:
@@ -383,6 +386,9 @@ def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None,
     from hara.evaluation.report import segment_table
 
     click.echo(segment_table(outcome.first_seed))
+    if outcome.results.get("anticipation"):
+        click.echo("\nAnticipation 1 s ahead (thesis Table 6.2; per-class F1 in anticipation.md):")
+        click.echo(outcome.anticipation_table())
     click.echo(f"\nwrote {out_dir / 'results.json'} and {out_dir / 'report.md'} ({outcome.elapsed_s:.0f} s)")
     if json_out is not None:
         write_json(json_out, outcome.results)

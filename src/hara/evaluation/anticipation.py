@@ -20,7 +20,14 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
-from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipation, Anticipator, seed_for_time
+from hara.anticipation.anticipator import (
+    DEFAULT_HORIZON_S,
+    DEFAULT_TOP_K,
+    Anticipation,
+    Anticipator,
+    current_inputs,
+    seed_for_time,
+)
 from hara.anticipation.datadriven import future_rows
 from hara.anticipation.rollout import future_times
 from hara.errors import HaraInputError
@@ -277,8 +284,6 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
 
     The latency is per sample of one model call on the current inputs, features included.
     """
-    from hara.models.inputs import inputs_from_recording
-
     samples = samples or anticipation_samples(validation, horizon_s=horizon_s, rate_hz=rate_hz)
     sessions = _Sessions(validation)
     ranked = np.full((len(samples), top_k), -1, dtype=np.int64)
@@ -288,7 +293,7 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
         for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
             recording = sessions.get(int(session))
             start = time.perf_counter()
-            scores = model.scores(inputs_from_recording(model.input_kind, recording, [float(t)]))[0]
+            scores = model.scores(current_inputs(model, recording, float(t)))[0]
             latency[i] = time.perf_counter() - start
             ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
             ranked_scores[i] = scores[ranked[i]]

@@ -2,8 +2,11 @@
 
 Per seed: :func:`hara.sim.simulate` writes the sessions, the thesis's protocol splits them
 (:func:`hara.evaluation.datasets.build_split`), each model is trained on the training part
-and evaluated on the validation part, raw and with HMM smoothing. With several seeds the
-results hold the mean and standard deviation over seeds.
+and evaluated on the validation part, raw and with HMM smoothing; then the trained models
+score the thesis's sampled futures one second ahead (:mod:`hara.evaluation.anticipation_report`:
+each model with the hand-made samplers, the first with the data-driven sampler, a direct
+``hgb`` model, and the probability models weighed by it). With several seeds the results hold
+the mean and standard deviation over seeds.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import json
 import platform
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +23,8 @@ import numpy as np
 
 from hara import __version__
 from hara.errors import HaraInputError
+from hara.evaluation.anticipation import AnticipationEvaluation
+from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
 from hara.evaluation.datasets import build_split
 from hara.evaluation.evaluate import Evaluation, evaluate, smoother_for
 from hara.evaluation.report import write_evaluation_report
@@ -44,11 +49,30 @@ class DemoOutcome:
     first_seed : list of Evaluation
         The evaluations of the first seed (those in the report's figures).
     elapsed_s : float
+    first_anticipation : list of AnticipationEvaluation
+        The anticipation rows of the first seed (empty when anticipation was skipped).
     """
 
     results: dict[str, Any]
     first_seed: list[Evaluation]
     elapsed_s: float
+    first_anticipation: list[AnticipationEvaluation] = field(default_factory=list)
+
+    def anticipation_table(self) -> str:
+        """Top-3 accuracy and top-1 macro F1 (mean ± std over seeds when several), latency, Markdown."""
+        rows = self.results.get("anticipation", {})
+        if not rows:
+            return ""
+        several = len(self.results["seeds"]) > 1
+        lines = ["| scorer | top-3 accuracy | top-1 macro F1 | p50 ms | p95 ms | p99 ms |",
+                 "|---|---|---|---|---|---|"]
+        for name, entry in rows.items():
+            top3, top1 = (f"{entry[key]:.3f}" + (f" ± {entry[key + '_std']:.3f}" if several else "")
+                          for key in ("top3_accuracy", "top1_macro_f1"))
+            latency = entry["latency_ms"]
+            lines.append(f"| {name} | {top3} | {top1} | {latency['p50']:.1f} | {latency['p95']:.1f} | "
+                         f"{latency['p99']:.1f} |")
+        return "\n".join(lines)
 
     def summary_table(self) -> str:
         """Macro F1 (mean ± std over seeds when there are several) and per-class F1 per model, Markdown."""
@@ -110,6 +134,24 @@ def _mean_entry(entries: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _mean_anticipation(entries: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean over seeds of one anticipation row, with standard deviations of the two headline numbers."""
+    first = entries[0]
+    out: dict[str, Any] = {"method": first["method"], "horizon_s": first["horizon_s"], "top_k": first["top_k"]}
+    for key in ("top3_accuracy", "top3_accuracy_trajectories", "top1_accuracy", "top1_macro_f1",
+                "mean_trajectories"):
+        values = np.array([e[key] for e in entries])
+        out[key] = float(values.mean())
+        out[f"{key}_std"] = float(values.std())
+    out["per_class_f1"] = {k: _mean_of([e["per_class_f1"][k] for e in entries], np.mean)
+                           for k in first["per_class_f1"]}
+    out["latency_ms"] = {k: float(np.mean([e["latency_ms"][k] for e in entries])) for k in first["latency_ms"]}
+    out["n_samples"] = int(round(np.mean([e["n_samples"] for e in entries])))
+    if "fit_s" in first:
+        out["fit_s"] = float(np.mean([e["fit_s"] for e in entries]))
+    return out
+
+
 def run_demo(
     out_dir: str | Path,
     *,
@@ -117,6 +159,7 @@ def run_demo(
     models: Sequence[str] = DEFAULT_MODELS,
     minutes: float = DEFAULT_MINUTES,
     sessions: int = DEFAULT_SESSIONS,
+    anticipation: bool = True,
     progress: DemoProgress | None = None,
 ) -> DemoOutcome:
     """Simulate, train, evaluate and report (see the module docstring).
@@ -140,11 +183,12 @@ def run_demo(
         create(name)  # an unknown model fails before the work
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    steps_per_seed = 2 + len(models)
+    steps_per_seed = 2 + len(models) + int(anticipation)
     total = seeds * steps_per_seed
     per_seed: list[dict[str, Any]] = []
     first_seed: list[Evaluation] = []
-    first_validation = None
+    first_anticipation: list[AnticipationEvaluation] = []
+    first_validation = first_split = None
 
     def report(message: str, done: int) -> None:
         if progress is not None:
@@ -158,23 +202,35 @@ def run_demo(
         report(f"seed {seed}: features", base + 1)
         split = build_split(folder, cache_dir=folder / ".hara-cache")
         smoother = smoother_for(split.train)
-        evaluations = []
+        evaluations, fitted = [], []
         for m, name in enumerate(models):
             report(f"seed {seed}: training {name}", base + 2 + m)
             fit_start = time.perf_counter()
             model = create(name).fit(split.train, validation=split.validation)
             fit_s = time.perf_counter() - fit_start
             evaluations.append(evaluate(model, split.validation, smoother=smoother, fit_s=fit_s))
-        per_seed.append({"seed": seed, "sessions": str(folder), "split": split.how,
-                         "recognition": {e.model: e.to_dict() for e in evaluations}})
+            fitted.append(model)
+        entry: dict[str, Any] = {"seed": seed, "sessions": str(folder), "split": split.how,
+                                 "recognition": {e.model: e.to_dict() for e in evaluations}}
+        rows: list[AnticipationEvaluation] = []
+        if anticipation:
+            report(f"seed {seed}: anticipating", base + 2 + len(models))
+            rows = run_anticipation(fitted, split)
+            entry["anticipation"] = results_json(rows)
+        per_seed.append(entry)
         if k == 0:
-            first_seed, first_validation = evaluations, split.validation
+            first_seed, first_validation, first_anticipation, first_split = (
+                evaluations, split.validation, rows, split)
     report("writing the report", total)
     recognition = {name: (per_seed[0]["recognition"][name] if seeds == 1
                           else _mean_entry([s["recognition"][name] for s in per_seed])) for name in models}
+    anticipated = {name: (per_seed[0]["anticipation"][name] if seeds == 1
+                          else _mean_anticipation([s["anticipation"][name] for s in per_seed]))
+                   for name in per_seed[0].get("anticipation", {})}
     elapsed = time.perf_counter() - start
     results: dict[str, Any] = {
         "recognition": recognition,
+        "anticipation": anticipated,
         "seeds": [s["seed"] for s in per_seed],
         "per_seed": per_seed if seeds > 1 else [],
         "data": {"minutes": minutes, "sessions": sessions, "rate_hz": 10.0, "split": per_seed[0]["split"]},
@@ -183,12 +239,20 @@ def run_demo(
         "hara_version": __version__,
         "elapsed_s": elapsed,
     }
-    outcome = DemoOutcome(results=results, first_seed=first_seed, elapsed_s=elapsed)
+    outcome = DemoOutcome(results=results, first_seed=first_seed, elapsed_s=elapsed,
+                          first_anticipation=first_anticipation)
     assert first_validation is not None
     preamble = (f"Simulated {minutes:g} minutes in {sessions} sessions per seed (seeds {results['seeds']}); "
                 "the first 80 % of each session (leading and trailing null dropped) trains, the last 20 % "
                 "validates; samples at 10 Hz. Figures are for seed 1.")
     extra = [("Summary over seeds", outcome.summary_table())] if seeds > 1 else []
+    if first_anticipation:
+        assert first_split is not None
+        write_anticipation_report(out, first_anticipation, first_split, title="hara demo: anticipation 1 s ahead",
+                                  preamble=preamble)
+        extra.append(("Anticipation 1 s ahead (thesis Table 6.2)",
+                      outcome.anticipation_table() + "\n\nPer-class F1, confusion matrices and an example step: "
+                      "[anticipation.md](anticipation.md)."))
     write_evaluation_report(out, first_seed, first_validation, title="hara demo: activity recognition",
                             preamble=preamble, extra_sections=extra)
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
