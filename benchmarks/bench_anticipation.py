@@ -25,7 +25,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 
 def load() -> float:
@@ -37,13 +36,14 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=Path("/tmp/hara-bench-anticipation"))
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--scorers", nargs="+", default=["svm", "svm_ovr", "svm_proba", "hgb"])
+    parser.add_argument("--scorers", nargs="+", default=["svm", "svm_ovr", "svm_proba", "hgb"],
+                        help="Recognizers to score with (lstm and lstm_structural train for minutes).")
     args = parser.parse_args()
 
     from hara.anticipation import Anticipator, seed_for_time
     from hara.anticipation.anticipator import current_inputs
     from hara.anticipation.rollout import rollout_recording
-    from hara.evaluation.anticipation import anticipation_samples, direct_training_set
+    from hara.evaluation.anticipation import anticipation_samples, direct_training_set, limited_threads
     from hara.evaluation.datasets import build_split
     from hara.evaluation.demo import DEFAULT_MINUTES, DEFAULT_SESSIONS, _simulate
     from hara.models import create
@@ -69,7 +69,7 @@ def main() -> None:
     scorers = [(name, model, None) for name, model in fitted.items()] + [("hgb x direct hgb prior", hgb, prior)]
     print(f"{'scorer':26s} {'p50_ms':>7s} {'p95_ms':>7s} {'p99_ms':>7s} {'trajs':>6s} {'sample':>7s} "
           f"{'rollout':>7s} {'features':>8s} {'model':>7s} {'prior':>7s} {'load':>5s}")
-    with threadpool_limits(1):
+    with limited_threads(1):
         for name, model, with_prior in scorers:
             anticipator = Anticipator(model, prior=with_prior, class_prior=frequencies if with_prior else None)
             runs = []

@@ -6,7 +6,6 @@ import io
 import json
 import pickle
 import zipfile
-import zlib
 
 import numpy as np
 import pytest
@@ -203,9 +202,6 @@ def test_every_flipped_bit_in_stored_weights_is_refused_as_damage(tmp_path):
     assert _check_flips(path, tmp_path) == info.compress_size
 
 
-@pytest.mark.xfail(strict=True, raises=zlib.error,
-                   reason="container._read_member lets zlib.error through (a flip that breaks the deflate "
-                          "stream itself, not only its CRC); it should say 'damaged' as for a bad CRC")
 def test_every_flipped_bit_in_deflated_weights_is_refused_or_harmless(tmp_path):
     """The file as hara writes it: each flip in the weights' deflated bytes is refused as damage, or changes nothing."""
     path = tmp_path / "m.hara-model"

@@ -11,8 +11,10 @@ of each step (sampling, rollout, features and scoring) as percentiles.
 
 from __future__ import annotations
 
+import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,6 +182,24 @@ class AnticipationEvaluation:
         } | ({} if self.fit_s is None else {"fit_s": self.fit_s})
 
 
+@contextmanager
+def limited_threads(threads: int | None) -> Iterator[None]:
+    """BLAS, OpenMP and (when loaded) PyTorch limited to ``threads`` threads; None changes nothing."""
+    if threads is None:
+        yield
+        return
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    try:
+        if torch is not None:
+            torch.set_num_threads(threads)
+        with threadpool_limits(threads):
+            yield
+    finally:
+        if torch is not None and before is not None:
+            torch.set_num_threads(before)
+
+
 class _Ranked:
     """The ranked trajectories of every step, filled one step at a time."""
 
@@ -231,8 +251,8 @@ def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str
                      samples: AnticipationSamples | None = None, threads: int | None = 1) -> AnticipationEvaluation:
     """Anticipation with sampled trajectories scored by ``anticipator``'s model (thesis 6.4).
 
-    ``threads`` limits the BLAS and OpenMP threads while stepping (default 1: the latency
-    of one core; None leaves them as they are).
+    ``threads`` limits the BLAS, OpenMP and PyTorch threads while stepping (default 1: the
+    latency of one core; None leaves them as they are).
     """
     if tuple(validation.vocabulary.names) != tuple(anticipator.model.vocabulary_.names):
         raise HaraInputError(f"The model was trained with the labels {list(anticipator.model.vocabulary_.names)}; "
@@ -244,7 +264,7 @@ def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str
     latency = np.zeros(len(samples))
     counts = np.zeros(len(samples), dtype=np.int64)
     kept = _Ranked(len(samples), k, anticipator.times_s.size)
-    with threadpool_limits(threads):
+    with limited_threads(threads):
         for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
             recording = sessions.get(int(session))
             start = time.perf_counter()
@@ -289,7 +309,7 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
     ranked = np.full((len(samples), top_k), -1, dtype=np.int64)
     latency = np.zeros(len(samples))
     ranked_scores = np.full((len(samples), top_k), np.nan)
-    with threadpool_limits(threads):
+    with limited_threads(threads):
         for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
             recording = sessions.get(int(session))
             start = time.perf_counter()

@@ -24,6 +24,7 @@ import io
 import json
 import os
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -126,7 +127,8 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) ->
         raise HaraInputError(f"{path}: the member {info.filename!r} is too large ({info.file_size} bytes).")
     try:
         return archive.read(info)
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:  # a CRC error raises BadZipFile
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as exc:
+        # A bad CRC raises BadZipFile; a flip that breaks the deflate stream itself, zlib.error.
         raise HaraInputError(f"{path}: the model file is damaged ({info.filename}: {exc}).") from exc
 
 
