@@ -155,3 +155,12 @@ def test_a_direct_prior_weighs_each_trajectory_by_its_label_s_belief(svm, sim_sp
     np.testing.assert_allclose(weighed.score_one_by_one(session, state, trajectories), expected, rtol=1e-6)
     with pytest.raises(HaraInputError, match="needs probabilities from both models"):
         Anticipator(svm, prior=prior)
+
+
+def test_current_inputs_equal_those_of_the_whole_recording(svm, sim_split, session):
+    from hara.anticipation.anticipator import current_inputs
+
+    times = sim_split.validation.times_s[sim_split.validation.session_ids == sim_split.validation.session_ids[0]]
+    for t in times[::37]:
+        np.testing.assert_array_equal(current_inputs(svm, session, float(t)).values,
+                                      inputs_from_recording("svm684", session, [float(t)]).values)

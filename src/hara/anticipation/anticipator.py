@@ -25,10 +25,9 @@ from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_traject
 from hara.anticipation.state import SceneState, scene_state
 from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.errors import HaraInputError
-from hara.features.frames import FRAME_TIME_TOLERANCE_S
 from hara.models.base import Recognizer
 from hara.models.inputs import ModelInputs, concat_inputs, inputs_from_recording
-from hara.recording import Recording
+from hara.recording import GAZE_MAX_GAP_S, Recording
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -293,8 +292,13 @@ class Anticipator:
 
 
 def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> ModelInputs:
-    """``model``'s inputs at ``time_s`` from the last :data:`INPUT_REACH_S` of ``recording`` (a live window's worth)."""
-    window = recording.window(time_s - INPUT_REACH_S, time_s + FRAME_TIME_TOLERANCE_S)
+    """``model``'s inputs at ``time_s``, computed on the stretch of ``recording`` they read.
+
+    The last :data:`INPUT_REACH_S` and the gaze samples just after ``time_s`` that its
+    interpolation uses, so that the inputs equal those of the whole recording at a fraction
+    of the cost (a live window has no samples after its newest frame and holds the last one).
+    """
+    window = recording.window(time_s - INPUT_REACH_S, time_s + 2.0 * GAZE_MAX_GAP_S)
     return inputs_from_recording(model.input_kind, window, [time_s])
 
 
