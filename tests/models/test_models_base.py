@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import zipfile
 
 import numpy as np
@@ -337,3 +338,23 @@ def test_files_from_a_future_hara_are_refused_when_their_format_or_features_are_
     same_format.write_bytes(path.read_bytes())
     _as_written_by(same_format, hara_version="99.0")
     np.testing.assert_array_equal(load_model(same_format).scores(train), load_model(path).scores(train))
+
+
+def test_a_model_fitted_with_another_solver_loads_without_that_solver(tmp_path, monkeypatch):
+    """Scores come from the stored arrays: a model fitted with scikit-learn-intelex needs no sklearnex to load."""
+    monkeypatch.setitem(sys.modules, "sklearnex", None)  # as if scikit-learn-intelex were not installed
+    monkeypatch.setitem(sys.modules, "sklearnex.svm", None)
+    train, path = _saved_svm(tmp_path)
+    with pytest.raises(HaraInputError, match="The solver 'sklearnex' needs scikit-learn-intelex: pip install"):
+        create("svm", solver="sklearnex").fit(train)
+    for solver, outcome in (("sklearnex", None), ("thunder", "Unknown SVM solver 'thunder'; the solvers are libsvm")):
+        edited = tmp_path / f"{solver}.hara-model"
+        edited.write_bytes(path.read_bytes())
+        _edit_config(edited, lambda config, solver=solver: config["params"].update(solver=solver))
+        if outcome is None:
+            model = load_model(edited)
+            assert model.solver == "sklearnex"
+            np.testing.assert_array_equal(model.scores(train), load_model(path).scores(train))
+        else:
+            with pytest.raises(HaraInputError, match=f"^{edited}: {outcome}"):
+                load_model(edited)

@@ -144,6 +144,11 @@ class _SvmBase(Recognizer):
         self.n_jobs = n_jobs
 
     def _check_params(self) -> None:
+        self._check_stored_params()
+        svc_class(self.solver)  # fitting needs the solver installed
+
+    def _check_stored_params(self) -> None:
+        """The checks that a model file's parameters pass; loading needs no solver (scores come from arrays)."""
         for name in ("C", "gamma", "tol", "cache_size_mb"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
@@ -154,7 +159,8 @@ class _SvmBase(Recognizer):
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int):
             raise HaraInputError(f"The SVM parameter max_iter must be a whole number (-1: no limit). "
                                  f"Got {self.max_iter!r} instead.")
-        svc_class(self.solver)
+        if self.solver not in SOLVERS:
+            raise HaraInputError(f"Unknown SVM solver {self.solver!r}; the solvers are {', '.join(SOLVERS)}.")
 
     def _svc(self) -> Any:
         return make_svc(C=float(self.C), gamma=float(self.gamma), class_weight=self.class_weight, tol=float(self.tol),
@@ -190,7 +196,8 @@ class SvmRecognizer(_SvmBase):
     max_iter : int
         Solver iteration limit, -1 for none.
     solver : {"libsvm", "sklearnex"}
-        scikit-learn's libsvm, or scikit-learn-intelex's oneDAL solver (when installed).
+        scikit-learn's libsvm, or scikit-learn-intelex's oneDAL solver (when installed); only fitting
+        needs the solver, a saved model loads and predicts without it.
     n_jobs : int, optional
         Parallel fits, for the models that fit several SVCs.
     """
@@ -213,7 +220,7 @@ class SvmRecognizer(_SvmBase):
         return ModelState(config={"support_count": self.support_count_}, arrays=dict(self._arrays))
 
     def _set_state(self, state: ModelState, *, source: str) -> None:
-        self._check_params()
+        self._check_stored_params()
         self._arrays = {k: state.arrays[k] for k in ("support_vectors", "dual_coef", "intercept", "n_support")
                         if k in state.arrays}
         self._engine = _OvoScores(state.arrays, float(self.gamma), classes=self.classes_.size,
@@ -280,7 +287,7 @@ class SvmOvrRecognizer(_SvmBase):
         return ModelState(config={"support_count": self.support_count_}, arrays=dict(self._arrays))
 
     def _set_state(self, state: ModelState, *, source: str) -> None:
-        self._check_params()
+        self._check_stored_params()
         self._restore(state.arrays, source=source)
 
 
@@ -306,8 +313,8 @@ class SvmProbaRecognizer(SvmRecognizer):
                          max_iter=max_iter, solver=solver, n_jobs=n_jobs)
         self.calibration_folds = calibration_folds
 
-    def _check_params(self) -> None:
-        super()._check_params()
+    def _check_stored_params(self) -> None:
+        super()._check_stored_params()
         folds = self.calibration_folds
         if isinstance(folds, bool) or not isinstance(folds, int) or folds < 2:
             raise HaraInputError(f"The parameter calibration_folds must be a whole number >= 2. Got {folds!r} instead.")
@@ -352,7 +359,7 @@ class SvmProbaRecognizer(SvmRecognizer):
         return calibrated_probabilities(self._engine(self._values(inputs)), *self._sigmoid)
 
     def _set_state(self, state: ModelState, *, source: str) -> None:
-        self._check_params()
+        self._check_stored_params()
         self._restore(state.arrays, source=source)
 
 
