@@ -183,7 +183,7 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
         figures.append(f"![{row.name}]({png.name})")
     sampled = [r for r in rows if r.method == "sampled"]
     if sampled:
-        best = max(sampled, key=lambda r: r.top_k_accuracy())
+        best = max(sampled, key=lambda r: r.top1.macro_f1)
         step = _example_step(best)
         if step is not None:
             session = int(best.samples.session_ids[step])
