@@ -45,15 +45,14 @@ def main() -> None:
     from hara.anticipation.rollout import rollout_recording
     from hara.evaluation.anticipation import anticipation_samples, direct_training_set, limited_threads
     from hara.evaluation.datasets import build_split
-    from hara.evaluation.demo import DEFAULT_MINUTES, DEFAULT_SESSIONS, _simulate
+    from hara.evaluation.demo import DEFAULT_MINUTES, DEFAULT_SESSIONS
     from hara.models import create
     from hara.models.inputs import inputs_from_recording
     from hara.recording_file import read_recording
+    from hara.sim import simulated_dataset
 
-    folder = args.data / f"sim-{DEFAULT_MINUTES:g}min-{DEFAULT_SESSIONS}x-seed1"
-    if not (folder / ".complete").exists():
-        _simulate(folder, minutes=DEFAULT_MINUTES, sessions=DEFAULT_SESSIONS, seed=1)
-        (folder / ".complete").touch()
+    folder = simulated_dataset(args.data / f"sim-{DEFAULT_MINUTES:g}min-{DEFAULT_SESSIONS}x-seed1",
+                               minutes=DEFAULT_MINUTES, sessions=DEFAULT_SESSIONS, seed=1)
     split = build_split(folder, cache_dir=folder / ".hara-cache")
     samples = anticipation_samples(split.validation)
     steps = list(zip(samples.session_ids[: args.steps], samples.times_s[: args.steps], strict=True))

@@ -41,16 +41,10 @@ def load() -> float:
 
 
 def thesis_data(work: Path, *, minutes: float, sessions: int, seed: int):  # noqa: ANN201
-    folder = work / f"sim-{minutes:g}min-{sessions}x-seed{seed}"
-    marker = folder / ".complete"
-    if not marker.exists():
-        from hara.recording_file import write_recording
-        from hara.sim import simulate
+    from hara.sim import simulated_dataset
 
-        folder.mkdir(parents=True, exist_ok=True)
-        for index, recording in enumerate(simulate(minutes=minutes, sessions=sessions, seed=seed)):
-            write_recording(folder / f"session_{index:03d}.h5", recording, force=True)
-        marker.touch()
+    folder = simulated_dataset(work / f"sim-{minutes:g}min-{sessions}x-seed{seed}", minutes=minutes,
+                               sessions=sessions, seed=seed)
     return build_split(folder, cache_dir=folder / ".hara-cache")
 
 

@@ -51,17 +51,10 @@ SIM_MINUTES, SIM_SESSIONS, SIM_SEED = 3.0, 2, 3
 
 def simulated_sessions(base: Path) -> Path:
     """The folder of the small simulated sessions under ``base``, simulated on first use."""
-    folder = base / f"hara-sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}"
-    done = folder / ".complete"
-    if not done.exists():
-        from hara.recording_file import write_recording
-        from hara.sim import simulate
+    from hara.sim import simulated_dataset
 
-        folder.mkdir(parents=True, exist_ok=True)
-        for index, simulated in enumerate(simulate(minutes=SIM_MINUTES, sessions=SIM_SESSIONS, seed=SIM_SEED)):
-            write_recording(folder / f"session_{index:03d}.h5", simulated, force=True)
-        done.touch()
-    return folder
+    folder = base / f"hara-sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}"
+    return simulated_dataset(folder, minutes=SIM_MINUTES, sessions=SIM_SESSIONS, seed=SIM_SEED)
 
 
 def _unit_quaternions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:

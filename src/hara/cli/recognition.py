@@ -385,6 +385,8 @@ def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None,
     click.echo("")
     from hara.evaluation.report import segment_table
 
+    if len(outcome.results["seeds"]) > 1:
+        click.echo("Segment metrics of seed 1 (results.json holds the means over the seeds):")
     click.echo(segment_table(outcome.first_seed))
     if outcome.results.get("anticipation"):
         click.echo("\nAnticipation 1 s ahead (thesis Table 6.2; per-class F1 in anticipation.md):")

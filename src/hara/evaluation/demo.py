@@ -29,6 +29,7 @@ from hara.evaluation.datasets import build_split
 from hara.evaluation.evaluate import Evaluation, evaluate, smoother_for
 from hara.evaluation.report import write_evaluation_report
 from hara.models.base import create
+from hara.sim import simulated_dataset
 
 DEFAULT_MODELS: tuple[str, ...] = ("svm", "svm_nogaze", "hgb")
 DEFAULT_MINUTES = 20.0
@@ -89,15 +90,6 @@ class DemoOutcome:
             lines.append(f"| {model} | {entry['macro_f1']:.3f}{spread} | "
                          f"{'—' if smoothed is None else f'{smoothed:.3f}'} | {cells} | {entry['fit_s']:.1f} |")
         return "\n".join(lines)
-
-
-def _simulate(folder: Path, *, minutes: float, sessions: int, seed: int) -> None:
-    from hara.recording_file import write_recording
-    from hara.sim import simulate
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for index, recording in enumerate(simulate(minutes=minutes, sessions=sessions, seed=seed)):
-        write_recording(folder / f"session_{index:03d}.h5", recording, force=True)
 
 
 def _mean_of(values: Sequence[float | None], reduce: Callable[[Any], Any]) -> float | None:
@@ -198,7 +190,7 @@ def run_demo(
         base = k * steps_per_seed
         folder = out / f"seed_{seed}"
         report(f"seed {seed}: simulating {minutes:g} min", base)
-        _simulate(folder, minutes=minutes, sessions=sessions, seed=seed)
+        simulated_dataset(folder, minutes=minutes, sessions=sessions, seed=seed)
         report(f"seed {seed}: features", base + 1)
         split = build_split(folder, cache_dir=folder / ".hara-cache")
         smoother = smoother_for(split.train)

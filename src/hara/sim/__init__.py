@@ -20,7 +20,13 @@ from hara.sim.scenario import (
     load_scenario,
     parse_scenario,
 )
-from hara.sim.session import SessionTruth, simulate, simulate_session, simulate_session_with_truth
+from hara.sim.session import (
+    SessionTruth,
+    simulate,
+    simulate_session,
+    simulate_session_with_truth,
+    simulated_dataset,
+)
 
 __all__ = [
     "ActivityMix",
@@ -37,4 +43,5 @@ __all__ = [
     "simulate",
     "simulate_session",
     "simulate_session_with_truth",
+    "simulated_dataset",
 ]

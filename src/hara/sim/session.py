@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -94,6 +95,30 @@ def simulate(*, minutes: float, sessions: int, seed: int, scenario: Scenario | N
     duration_s = minutes * 60.0 / sessions
     for index in range(sessions):
         yield simulate_session(duration_s=duration_s, seed=seed, scenario=scenario, session_index=index)
+
+
+def simulated_dataset(folder: str | Path, *, minutes: float, sessions: int, seed: int) -> Path:
+    """``folder`` holding the sessions of :func:`simulate` as ``session_000.h5``, ...; simulated once.
+
+    A marker file records the parameters and the simulator version; a folder whose marker
+    matches is reused as it is, anything else is simulated (again) and overwritten.
+    """
+    from hara.recording_file import write_recording
+
+    out = Path(folder)
+    marker = out / ".hara-simulated"
+    stamp = f"minutes={minutes:g} sessions={sessions} seed={seed} simulator={SIMULATOR_VERSION}\n"
+    if marker.exists() and marker.read_text(encoding="utf-8") == stamp:
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    marker.unlink(missing_ok=True)
+    paths = [out / f"session_{index:03d}.h5" for index in range(sessions)]
+    for stale in set(out.glob("session_*.h5")) - set(paths):  # from an earlier run with more sessions
+        stale.unlink()
+    for path, recording in zip(paths, simulate(minutes=minutes, sessions=sessions, seed=seed), strict=True):
+        write_recording(path, recording, force=True)
+    marker.write_text(stamp, encoding="utf-8")
+    return out
 
 
 def simulate_session(
