@@ -190,8 +190,10 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
             time_s = float(best.samples.times_s[step])
             recording = read_recording(split.validation.sessions[session].path)
             png = out / "anticipation_example.png"
+            later = best.vocabulary.names[int(best.true_ids[step])]
             save_snapshot(png, recording, time_s, force=True, predictions=session_predictions(best, split, session),
-                          window_s=4.0, title=f"{best.name}: {split.validation.sessions[session].name}")
+                          window_s=4.0, title=f"{best.name}: {split.validation.sessions[session].name}, "
+                                              f"{later} {best.horizon_s:g} s later")
             written.append(png)
             figures.insert(0, f"One step of {best.name} at {time_s:.0f} s: the three best trajectories in their "
                               f"labels' colours.\n\n![example]({png.name})")
