@@ -72,6 +72,9 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
         rows = run_anticipation(models, result, horizon_s=horizon_s, top_k=top_k, rate_hz=1.0 / every_s,
                                 data_driven=data_driven, direct_model=direct,
                                 progress=lambda message, done, total: bar(done, total))
+    click.echo(f"{len(rows[0].true_ids)} validation samples, one every {every_s:g} s; the label {horizon_s:g} s later "
+               f"against the {top_k} best labels (top-{top_k} accuracy) and the best one (F1); latency of one step "
+               "on one core:")
     click.echo(anticipation_table(rows))
     if report_dir is not None:
         written = write_anticipation_report(report_dir, rows, result, title="hara anticipate")
