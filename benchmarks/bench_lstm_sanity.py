@@ -22,17 +22,16 @@ import torch
 
 from hara.models.lstm import StackedLstmClassifier
 from hara.models.lstm_sanity import SANITY_TRAIN_FRACTION, SANITY_TRAJECTORIES, sanity_trajectories
-from hara.models.torch_training import THESIS_CONFIG, LstmConfig, choose_device, fit_network, predict_logits, seeded
-
-
-def macro_f1(truth: np.ndarray, predicted: np.ndarray, classes: int) -> float:
-    scores = []
-    for label in range(classes):
-        tp = np.sum((predicted == label) & (truth == label))
-        fp = np.sum((predicted == label) & (truth != label))
-        fn = np.sum((predicted != label) & (truth == label))
-        scores.append(2 * tp / (2 * tp + fp + fn) if tp + fp + fn else 0.0)
-    return float(np.mean(scores))
+from hara.models.torch_training import (
+    THESIS_CONFIG,
+    LstmConfig,
+    choose_device,
+    fit_network,
+    macro_f1_score,
+    plot_learning_curves,
+    predict_logits,
+    seeded,
+)
 
 
 def main() -> None:
@@ -56,11 +55,9 @@ def main() -> None:
         history = fit_network(network, train, torch.from_numpy(labels[:split]), val, torch.from_numpy(labels[split:]),
                               config=config, classes=8, device=device, description="sanity")
     fit_s = time.perf_counter() - started
-    predicted = predict_logits(network, val).argmax(dim=1).numpy()
-    f1 = macro_f1(labels[split:], predicted, 8)
-    accuracy = float(np.mean(predicted == labels[split:]))
-    from hara.models.torch_training import plot_learning_curves
-
+    predicted = predict_logits(network, val).argmax(dim=1)
+    f1 = macro_f1_score(torch.from_numpy(labels[split:]), predicted, 8)
+    accuracy = float(np.mean(predicted.numpy() == labels[split:]))
     if args.curves:
         plot_learning_curves(history, args.curves, title="simple LSTM on the synthetic trajectories")
     result = {"macro_f1": f1, "accuracy": accuracy, "epochs": history.epochs, "best_epoch": history.best_epoch + 1,

@@ -1,6 +1,7 @@
 """The LSTM recognizers on the default simulated dataset, over several seeds (issue 7).
 
-For every seed the lab is simulated (``hara.sim.simulate(minutes, sessions, seed)``), the
+For every seed the lab is simulated (``hara.sim.simulate(minutes, sessions, seed)``; by
+default the dataset of ``hara demo``: its minutes and sessions per seed, seeds 1..5), the
 sessions are written as session files and split by the thesis's protocol
 (:func:`hara.evaluation.datasets.build_split`: trimmed, 10 Hz, first 80 % of each session
 trains, the last 20 % validates); each model is trained on the training part with that seed
@@ -9,8 +10,12 @@ standard deviation over the seeds, next to the SVM on the same data when it is a
 
 Run with::
 
-    .venv/bin/python benchmarks/bench_lstm_simulated.py --out /tmp/bench_lstm [--seeds 0 1 2 3 4]
-        [--models lstm lstm_improved lstm_structural lstm_structural_improved svm] [--jobs 4]
+    .venv/bin/python benchmarks/bench_lstm_simulated.py --out /tmp/bench_lstm [--seeds 1 2 3 4 5]
+        [--models lstm lstm_improved lstm_structural lstm_structural_improved svm] [--jobs 1]
+        [--threads 1]
+
+On a shared 2-core machine use ``--threads 1``: two torch threads on two busy cores wait
+for each other at every parallel region and an epoch can take ten times as long.
 
 Results go to ``OUT/<model>-<seed>.json`` (with the learning curves as PNG beside them), the
 sessions to ``DATA/seed<seed>/``, so an interrupted run resumes and ``--summarize`` prints the
@@ -31,10 +36,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from hara.evaluation.demo import DEFAULT_MINUTES, DEFAULT_SESSIONS
+
 DEFAULT_MODELS = ("lstm", "lstm_improved", "lstm_structural", "lstm_structural_improved", "svm")
-#: The default simulated dataset, as ``hara demo``: 30 minutes in 4 sessions per seed, seeds 1..5.
-DEFAULT_MINUTES = 30.0
-DEFAULT_SESSIONS = 4
+#: The seeds of ``hara demo --seeds 5``; the minutes and sessions per seed are the demo's too.
 DEFAULT_SEEDS = (1, 2, 3, 4, 5)
 
 
@@ -100,6 +105,8 @@ def run_job(out: str, data: str, seed: int, model_name: str, device: str, thread
 
 def summarize(out: Path, models: list[str]) -> str:
     rows = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
+    # Mean ± sample standard deviation (n - 1) over the seeds; hara demo's results.json
+    # gives the population one (n), which is smaller by sqrt((n - 1) / n).
     lines = [f"{'model':26s} {'seeds':>5s} {'macro F1':>15s} {'accuracy':>15s} {'epochs':>7s} {'fit_s':>7s}"]
     for name in models:
         mine = [r for r in rows if r["model"] == name]

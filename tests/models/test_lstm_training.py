@@ -22,6 +22,7 @@ from hara.models.torch_training import (  # noqa: E402
     holdout_blocks,
     load_state_bytes,
     lstm_config,
+    macro_f1_score,
     plot_learning_curves,
     seeded,
     state_to_bytes,
@@ -42,6 +43,7 @@ def test_thesis_configuration_is_the_thesis():
     ({"optimizer": "sgd"}, "optimizer must be 'rmsprop' or 'adamw', not 'sgd'"),
     ({"batch_size": 0}, "batch_size must be a whole number >= 1, not 0"),
     ({"learning_rate": -1.0}, "learning_rate must be positive, not -1.0"),
+    ({"stop_metric": "accuracy"}, "stop_metric must be 'loss' or 'macro_f1', not 'accuracy'"),
     ({"validation_fraction": 1.0}, "validation_fraction must lie between 0 and 1, not 1.0"),
     (3, "must be a name or a mapping. Got int instead"),
 ])
@@ -91,6 +93,31 @@ def test_training_learns_and_keeps_the_best_epoch():
     with torch.no_grad():
         accuracy = (network.eval()(val).argmax(1) == labels).float().mean()
     assert accuracy == pytest.approx(history.val_accuracy[history.best_epoch], abs=1e-6)
+
+
+def test_macro_f1_score_matches_scikit_learn():
+    from sklearn.metrics import f1_score
+
+    rng = np.random.default_rng(4)
+    truth = rng.integers(0, 5, 300)
+    predicted = np.where(rng.random(300) < 0.6, truth, rng.integers(0, 6, 300))
+    expected = f1_score(truth, predicted, average="macro")
+    assert macro_f1_score(torch.from_numpy(truth), torch.from_numpy(predicted), 7) == pytest.approx(expected)
+    assert macro_f1_score(torch.tensor([0, 0, 1]), torch.tensor([0, 1, 1]), 3) == pytest.approx((2 / 3 + 2 / 3) / 2)
+    assert macro_f1_score(torch.zeros(0, dtype=torch.int64), torch.zeros(0, dtype=torch.int64), 3) == 0.0
+
+
+def test_stopping_on_macro_f1_keeps_the_best_f1_epoch():
+    config = LstmConfig(name="t", optimizer="adamw", learning_rate=1e-2, batch_size=64, max_epochs=5,
+                        stop_metric="macro_f1")
+    network, history = _train(0, config=config)
+    assert len(history.val_macro_f1) == history.epochs == 5
+    assert history.best_epoch == int(np.argmax(history.val_macro_f1))
+    val, labels = _sanity_tensors(300, 2)
+    with torch.no_grad():
+        predicted = network.eval()(val).argmax(1)
+    assert macro_f1_score(labels, predicted, 4) == pytest.approx(history.val_macro_f1[history.best_epoch], abs=1e-6)
+    assert IMPROVED_CONFIG.stop_metric == "macro_f1" and THESIS_CONFIG.stop_metric == "loss"
 
 
 def test_early_stopping_waits_patience_epochs():

@@ -12,14 +12,23 @@ Two configurations (thesis 4.2 and 6.3.2, DESIGN.md 6):
     cross-entropy, early stopping after 10 epochs without validation-loss improvement,
     raw inputs.
 ``improved``
-    AdamW (learning rate 3e-3, weight decay 1e-4) halved when the validation loss stalls for
-    3 epochs, gradient norm clipped at 1, balanced class weights in the loss, inputs
+    AdamW (learning rate 3e-3, weight decay 1e-4) halved when the validation macro F1 stalls
+    for 3 epochs, gradient norm clipped at 1, balanced class weights in the loss, inputs
     normalized with training statistics, a validity flag beside every item, object sizes
     beside the object properties, quaternions on one hemisphere, dropout 0.2 before the
     softmax layer; in the structural model also object-gaze pairs, pairs described by their
     relation (offset, distance, relative rotation, position to the gaze ray) instead of both
     absolute poses, and random horizontal shifts of the training sequences (0.3 m); the
-    same early stopping.
+    thesis's patience of 10 epochs, counted on the validation macro F1 (see below).
+
+Why the improved configuration stops on macro F1 (2026-12-13): with balanced class weights
+the validation loss is dominated by a few confident mistakes on the rare classes and starts
+to rise after a handful of epochs while validation accuracy and macro F1 still climb for
+tens of epochs (default simulated dataset, seed 1: ``lstm_improved`` stopping on the loss
+kept epoch 4 of 14, validation accuracy 0.52, while epoch 14 reached 0.65). Stopping,
+keeping the best weights and halving the learning rate on the validation macro F1 (the
+metric the models are judged by, on samples held out of the training data) follows the
+measure that matters; the thesis configuration keeps the thesis's loss criterion.
 
 Determinism: everything random (initialization, shuffling, dropout) draws from the global
 torch generator seeded inside :func:`seeded`, which restores the caller's generator state and
@@ -52,6 +61,8 @@ Batch = dict[str, torch.Tensor]
 
 #: The configuration names.
 CONFIG_NAMES: tuple[str, ...] = ("thesis", "improved")
+#: What early stopping can follow.
+STOP_METRICS: tuple[str, ...] = ("loss", "macro_f1")
 
 
 @dataclass(frozen=True)
@@ -69,8 +80,11 @@ class LstmConfig:
     batch_size : int
     max_epochs : int
     patience : int
-        Stop after this many epochs without a lower validation loss; the weights of the
-        best epoch are kept.
+        Stop after this many epochs without a better validation score (``stop_metric``);
+        the weights of the best epoch are kept.
+    stop_metric : {"loss", "macro_f1"}
+        What early stopping, the kept weights and the learning-rate schedule follow: the
+        lowest validation loss (the thesis) or the highest validation macro F1.
     lr_patience : int
         Halve the learning rate after this many epochs without improvement (0: never).
     gradient_clip_norm : float
@@ -120,6 +134,7 @@ class LstmConfig:
     batch_size: int = 512
     max_epochs: int = 200
     patience: int = 10
+    stop_metric: Literal["loss", "macro_f1"] = "loss"
     lr_patience: int = 0
     gradient_clip_norm: float = 0.0
     class_weights: bool = False
@@ -146,6 +161,8 @@ class LstmConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 problems.append(f"{name} must be a whole number >= 1, not {value!r}")
+        if self.stop_metric not in STOP_METRICS:
+            problems.append(f"stop_metric must be 'loss' or 'macro_f1', not {self.stop_metric!r}")
         if self.pooling not in ("sum", "sum_max"):
             problems.append(f"pooling must be 'sum' or 'sum_max', not {self.pooling!r}")
         for name in ("patience", "lr_patience", "threads", "head_units"):
@@ -191,6 +208,7 @@ IMPROVED_CONFIG = LstmConfig(
     optimizer="adamw",
     learning_rate=3e-3,
     weight_decay=1e-4,
+    stop_metric="macro_f1",
     lr_patience=3,
     gradient_clip_norm=1.0,
     class_weights=True,
@@ -235,14 +253,16 @@ class History:
 
     Attributes
     ----------
-    train_loss, train_accuracy, val_loss, val_accuracy : list of float
-        One value per epoch; accuracy is the fraction of correctly labeled samples.
+    train_loss, train_accuracy, val_loss, val_accuracy, val_macro_f1 : list of float
+        One value per epoch; accuracy is the fraction of correctly labeled samples; macro F1
+        is the mean F1 over the classes present in the validation labels or predictions.
     learning_rate : list of float
         The learning rate used in each epoch.
     epoch_s : list of float
         Wall time of each epoch's training pass (without the validation pass), seconds.
     best_epoch : int
-        Index of the epoch whose weights were kept (lowest validation loss).
+        Index of the epoch whose weights were kept (lowest validation loss, or highest
+        validation macro F1 with ``stop_metric="macro_f1"``).
     stopped_early : bool
         Whether training stopped before ``max_epochs``.
     """
@@ -251,6 +271,7 @@ class History:
     train_accuracy: list[float] = field(default_factory=list)
     val_loss: list[float] = field(default_factory=list)
     val_accuracy: list[float] = field(default_factory=list)
+    val_macro_f1: list[float] = field(default_factory=list)
     learning_rate: list[float] = field(default_factory=list)
     epoch_s: list[float] = field(default_factory=list)
     best_epoch: int = -1
@@ -365,12 +386,31 @@ def predict_logits(network: nn.Module, inputs: Mapping[str, torch.Tensor], *, ba
     return torch.cat(parts) if parts else torch.zeros((0, 0))
 
 
+def macro_f1_score(truth: torch.Tensor, predicted: torch.Tensor, classes: int) -> float:
+    """Mean F1 over the classes that occur in ``truth`` or ``predicted`` (0 for none).
+
+    ``truth`` and ``predicted`` are int64 label indices of one shape; as scikit-learn's
+    ``f1_score(average="macro")`` over the labels present.
+    """
+    truth, predicted = truth.reshape(-1).cpu(), predicted.reshape(-1).cpu()
+    true_count = torch.bincount(truth, minlength=classes).double()
+    predicted_count = torch.bincount(predicted, minlength=classes).double()
+    hits = torch.bincount(truth[truth == predicted], minlength=classes).double()
+    present = (true_count + predicted_count) > 0
+    if not present.any():
+        return 0.0
+    f1 = 2 * hits[present] / (true_count[present] + predicted_count[present])
+    return float(f1.mean())
+
+
 def _evaluate(network: nn.Module, inputs: Batch, labels: torch.Tensor, loss_fn: nn.Module,
-              device: torch.device) -> tuple[float, float]:
+              device: torch.device, classes: int) -> tuple[float, float, float]:
     logits = predict_logits(network, inputs, device=device)
-    loss = float(loss_fn(logits, labels.cpu()))
-    accuracy = float((logits.argmax(dim=1) == labels.cpu()).float().mean())
-    return loss, accuracy
+    labels = labels.cpu()
+    predicted = logits.argmax(dim=1)
+    loss = float(loss_fn(logits, labels))
+    accuracy = float((predicted == labels).float().mean())
+    return loss, accuracy, macro_f1_score(labels, predicted, classes)
 
 
 def fit_network(
@@ -435,10 +475,13 @@ def fit_network(
                                       weight_decay=config.weight_decay)
     scheduler = None
     if config.lr_patience:
-        scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.5, patience=config.lr_patience)
+        scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            optimizer, mode="min" if config.stop_metric == "loss" else "max", factor=0.5,
+            patience=config.lr_patience)
     history = History()
     count = _batch_size(train)
-    best_loss, best_state, waited = math.inf, copy.deepcopy(network.state_dict()), 0
+    # The score to minimize: the loss, or the negated macro F1.
+    best_score, best_state, waited = math.inf, copy.deepcopy(network.state_dict()), 0
     epochs = tqdm(range(config.max_epochs), desc=description, unit="epoch", disable=not (progress and epoch_bar),
                   leave=False)
     with rnn_backend(device):
@@ -467,20 +510,22 @@ def fit_network(
             history.train_accuracy.append(float(correct) / count)
             history.epoch_s.append(time.perf_counter() - start)
             history.learning_rate.append(float(optimizer.param_groups[0]["lr"]))
-            val_loss, val_accuracy = _evaluate(network, val, val_labels, val_loss_fn, device)
+            val_loss, val_accuracy, val_f1 = _evaluate(network, val, val_labels, val_loss_fn, device, classes)
             history.val_loss.append(val_loss)
             history.val_accuracy.append(val_accuracy)
+            history.val_macro_f1.append(val_f1)
             epochs.set_postfix(loss=f"{history.train_loss[-1]:.3f}", val_loss=f"{val_loss:.3f}",
-                               val_acc=f"{val_accuracy:.3f}")
+                               val_acc=f"{val_accuracy:.3f}", val_f1=f"{val_f1:.3f}")
             if not math.isfinite(val_loss):
                 break
-            if val_loss < best_loss:
-                best_loss, best_state, waited = val_loss, copy.deepcopy(network.state_dict()), 0
+            score = val_loss if config.stop_metric == "loss" else -val_f1
+            if score < best_score:
+                best_score, best_state, waited = score, copy.deepcopy(network.state_dict()), 0
                 history.best_epoch = epoch
             else:
                 waited += 1
             if scheduler is not None:
-                scheduler.step(val_loss)
+                scheduler.step(val_loss if config.stop_metric == "loss" else val_f1)
             if waited >= config.patience:
                 history.stopped_early = True
             if on_epoch is not None:
@@ -497,7 +542,8 @@ def plot_learning_curves(history: History, path: str | Path, *, title: str = "")
     """Loss and accuracy per epoch, training and validation, as a PNG (thesis Figure 6.4).
 
     Two panels side by side: loss (left) and accuracy (right), each with the training and
-    the validation curve; a dotted line marks the epoch whose weights were kept.
+    the validation curve (and the validation macro F1, dashed, in the accuracy panel when
+    recorded); a dotted line marks the epoch whose weights were kept.
 
     Returns
     -------
@@ -515,6 +561,9 @@ def plot_learning_curves(history: History, path: str | Path, *, title: str = "")
     for axes, key, label in zip(figure.subplots(1, 2), ("loss", "accuracy"), ("loss", "accuracy"), strict=True):
         axes.plot(epochs, getattr(history, f"train_{key}"), label="training", color="tab:blue")
         axes.plot(epochs, getattr(history, f"val_{key}"), label="validation", color="tab:orange")
+        if key == "accuracy" and len(history.val_macro_f1) == history.epochs:
+            axes.plot(epochs, history.val_macro_f1, label="validation macro F1", color="tab:green",
+                      linestyle="--")
         if history.best_epoch >= 0:
             axes.axvline(history.best_epoch + 1, color="grey", linestyle=":", linewidth=1)
         axes.set_xlabel("epoch")
@@ -556,7 +605,7 @@ def load_state_bytes(network: nn.Module, data: bytes, *, source: str = "the mode
 
 
 __all__ = [
-    "CONFIG_NAMES", "IMPROVED_CONFIG", "THESIS_CONFIG", "History", "LstmConfig", "balanced_class_weights",
-    "choose_device", "fit_network", "holdout_blocks", "load_state_bytes", "lstm_config", "plot_learning_curves",
-    "predict_logits", "seeded", "state_to_bytes",
+    "CONFIG_NAMES", "IMPROVED_CONFIG", "STOP_METRICS", "THESIS_CONFIG", "History", "LstmConfig",
+    "balanced_class_weights", "choose_device", "fit_network", "holdout_blocks", "load_state_bytes", "lstm_config",
+    "macro_f1_score", "plot_learning_curves", "predict_logits", "seeded", "state_to_bytes",
 ]
