@@ -60,3 +60,12 @@ def simulated_sessions(base: Path) -> Path:
 def _unit_quaternions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     q = rng.normal(size=(*shape, 4))
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def run_cli(capsys, *args: object) -> tuple[int, str, str]:  # noqa: ANN001  (pytest's capsys fixture)
+    """Run ``hara ARGS...`` in process: the exit status and what it printed to stdout and stderr."""
+    from hara.cli import main
+
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err

@@ -8,12 +8,7 @@ import pytest
 
 from hara.cli import main
 from hara.predictions import read_predictions
-
-
-def _run(capsys, *args):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+from hara_testing import run_cli
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +23,7 @@ def models(sim_dir, tmp_path_factory):
 
 def test_anticipate_prints_the_table_and_writes_json_report_and_predictions(models, sim_dir, capsys, tmp_path):
     svm, hgb = models
-    code, out, err = _run(capsys, "anticipate", "--model", svm, "--model", hgb, "--data", sim_dir,
+    code, out, err = run_cli(capsys, "anticipate", "--model", svm, "--model", hgb, "--data", sim_dir,
                           "--json", tmp_path / "a.json", "--report", tmp_path / "report",
                           "--predictions", tmp_path / "predictions", "--direct", "hgb")
     assert code == 0, err
@@ -52,7 +47,7 @@ def test_anticipate_prints_the_table_and_writes_json_report_and_predictions(mode
     assert loaded.anticipation.trajectories.shape[2:] == (11, 7)
     # The snapshot draws them.
     time_s = float(loaded.anticipation.times_s[len(loaded.anticipation) // 2])
-    code, out, err = _run(capsys, "snapshot", sim_dir / "session_000.h5", "--time", time_s, "--predictions", files[0],
+    code, out, err = run_cli(capsys, "snapshot", sim_dir / "session_000.h5", "--time", time_s, "--predictions", files[0],
                           "--out", tmp_path / "moment.png")
     assert code == 0, err
     assert (tmp_path / "moment.png").stat().st_size > 10_000
@@ -60,15 +55,15 @@ def test_anticipate_prints_the_table_and_writes_json_report_and_predictions(mode
 
 def test_anticipate_refuses_bad_input_with_one_line(models, sim_dir, capsys, tmp_path):
     svm, hgb = models
-    code, _, err = _run(capsys, "anticipate", "--model", tmp_path / "missing.hara-model", "--data", sim_dir)
+    code, _, err = run_cli(capsys, "anticipate", "--model", tmp_path / "missing.hara-model", "--data", sim_dir)
     assert code == 2 and err.count("\n") == 1 and "missing.hara-model" in err
-    code, _, err = _run(capsys, "anticipate", "--model", svm, "--model", svm, "--data", sim_dir)
+    code, _, err = run_cli(capsys, "anticipate", "--model", svm, "--model", svm, "--data", sim_dir)
     assert code == 2 and "same model" in err
-    code, _, err = _run(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--direct", "nope")
+    code, _, err = run_cli(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--direct", "nope")
     assert code == 2 and "Unknown model 'nope'" in err
-    code, _, err = _run(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--horizon", "0")
+    code, _, err = run_cli(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--horizon", "0")
     assert code == 2 and "--horizon" in err
     (tmp_path / "file").write_text("")
-    code, _, err = _run(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--no-data-driven", "--direct",
+    code, _, err = run_cli(capsys, "anticipate", "--model", svm, "--data", sim_dir, "--no-data-driven", "--direct",
                         "none", "--predictions", tmp_path / "file")
     assert code == 2 and "is a file" in err and "--predictions" in err

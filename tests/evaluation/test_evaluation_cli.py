@@ -11,12 +11,7 @@ import pytest
 import hara.cli.recognition  # noqa: F401  (adds the commands to the app, as hara.cli does)
 from hara.cli import main
 from hara.predictions import read_predictions
-
-
-def _run(capsys, *args):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+from hara_testing import run_cli
 
 
 @pytest.fixture(scope="module")
@@ -33,19 +28,19 @@ def test_train_writes_a_model_file(trained, sim_dir, capsys, tmp_path):
     model = load_model(trained)
     assert model.name == "svm" and model.C == 4
     assert model.training_["split"]["split"] == "time"
-    code, out, err = _run(capsys, "train", "--model", "svm", "--data", sim_dir, "--out", trained)
+    code, out, err = run_cli(capsys, "train", "--model", "svm", "--data", sim_dir, "--out", trained)
     assert code == 2 and "already exists; pass --force" in err
-    code, out, err = _run(capsys, "train", "--model", "svm", "--data", sim_dir, "--out", tmp_path / "m",
+    code, out, err = run_cli(capsys, "train", "--model", "svm", "--data", sim_dir, "--out", tmp_path / "m",
                           "--param", "C")
     assert code == 2 and "--param takes KEY=VALUE" in err
-    code, _, err = _run(capsys, "train", "--model", "nope", "--data", sim_dir, "--out", tmp_path / "m")
+    code, _, err = run_cli(capsys, "train", "--model", "nope", "--data", sim_dir, "--out", tmp_path / "m")
     assert code == 2 and err.count("\n") == 1 and "Unknown model 'nope'" in err
 
 
 def test_evaluate_prints_tables_and_writes_report_json_predictions(trained, sim_dir, capsys, tmp_path):
     report = tmp_path / "report"
     predictions = tmp_path / "predictions"
-    code, out, err = _run(capsys, "evaluate", "--model", trained, "--data", sim_dir, "--report", report,
+    code, out, err = run_cli(capsys, "evaluate", "--model", trained, "--data", sim_dir, "--report", report,
                           "--json", tmp_path / "eval.json", "--predictions", predictions)
     assert code == 0, err
     assert "| svm |" in out and "HMM" in out
@@ -62,7 +57,7 @@ def test_evaluate_prints_tables_and_writes_report_json_predictions(trained, sim_
 
 def test_evaluate_one_session_writes_one_predictions_file(trained, sim_dir, capsys, tmp_path):
     target = tmp_path / "one.h5"
-    code, out, err = _run(capsys, "evaluate", "--model", trained, "--data", sim_dir, "--split", "session",
+    code, out, err = run_cli(capsys, "evaluate", "--model", trained, "--data", sim_dir, "--split", "session",
                           "--validation", "session_001", "--predictions", target, "--no-smoothing")
     assert code == 0, err
     assert read_predictions(target).recognition is not None
@@ -77,7 +72,7 @@ def test_evaluate_refuses_a_tampered_model_file(trained, sim_dir, capsys, tmp_pa
             if info.filename == "arrays/intercept.npy":
                 data = data[:-8] + np.float64(1e6).tobytes()
             target.writestr(info, data)
-    code, _, err = _run(capsys, "evaluate", "--model", broken, "--data", sim_dir)
+    code, _, err = run_cli(capsys, "evaluate", "--model", broken, "--data", sim_dir)
     assert code == 2
     assert err.strip() == (f"hara: error: {broken}: the model file was modified after it was written: "
                            "'arrays/intercept.npy' does not match its checksum.")
@@ -96,22 +91,22 @@ def test_evaluate_refuses_data_with_other_labels(trained, tmp_path, capsys, reco
     data.mkdir()
     for index in range(2):
         write_recording(data / f"s{index}.h5", dataclasses.replace(recording, labels=labels))
-    code, _, err = _run(capsys, "evaluate", "--model", trained, "--data", data)
+    code, _, err = run_cli(capsys, "evaluate", "--model", trained, "--data", data)
     assert code == 2
     assert "The model was trained with the labels ['null', 'reaching'" in err and "['idle', 'wave', 'point']" in err
 
 
 def test_gridsearch_and_learning_curve_commands(sim_dir, capsys, tmp_path):
-    code, out, err = _run(capsys, "gridsearch", "--data", sim_dir, "--c-exp", 1, 2, "--gamma-exp", -9, -8,
+    code, out, err = run_cli(capsys, "gridsearch", "--data", sim_dir, "--c-exp", 1, 2, "--gamma-exp", -9, -8,
                           "--max-samples", 500, "--out", tmp_path / "grid", "--json", tmp_path / "grid.json")
     assert code == 0, err
     assert "best: C = 2^" in out
     assert (tmp_path / "grid" / "gridsearch.png").stat().st_size > 1000
     grid = json.loads((tmp_path / "grid.json").read_text())["gridsearch"]
     assert grid["samples"] == 500 and np.array(grid["mean_f1"]).shape == (2, 2)
-    code, _, err = _run(capsys, "gridsearch", "--data", sim_dir, "--c-exp", 3, 1)
+    code, _, err = run_cli(capsys, "gridsearch", "--data", sim_dir, "--c-exp", 3, 1)
     assert code == 2 and "FIRST <= LAST" in err
-    code, out, err = _run(capsys, "learning-curve", "--data", sim_dir, "--fractions", "0.2,1", "--repeats", "2,1",
+    code, out, err = run_cli(capsys, "learning-curve", "--data", sim_dir, "--fractions", "0.2,1", "--repeats", "2,1",
                           "--out", tmp_path / "curve", "--json", tmp_path / "curve.json")
     assert code == 0, err
     assert json.loads((tmp_path / "curve.json").read_text())["learning_curve"]["repeats"] == [2, 1]
@@ -120,7 +115,7 @@ def test_gridsearch_and_learning_curve_commands(sim_dir, capsys, tmp_path):
 
 def test_demo_writes_results_and_report(capsys, tmp_path):
     out_dir = tmp_path / "demo"
-    code, out, err = _run(capsys, "demo", "--out", out_dir, "--minutes", 2, "--sessions", 2, "--models", "svm,svm_nogaze")
+    code, out, err = run_cli(capsys, "demo", "--out", out_dir, "--minutes", 2, "--sessions", 2, "--models", "svm,svm_nogaze")
     assert code == 0, err
     results = json.loads((out_dir / "results.json").read_text())
     for name in ("svm", "svm_nogaze"):
