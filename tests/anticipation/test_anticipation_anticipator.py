@@ -164,3 +164,19 @@ def test_current_inputs_equal_those_of_the_whole_recording(svm, sim_split, sessi
     for t in times[::37]:
         np.testing.assert_array_equal(current_inputs(svm, session, float(t)).values,
                                       inputs_from_recording("svm684", session, [float(t)]).values)
+
+
+def test_a_prior_of_other_labels_or_malformed_frequencies_is_refused(sim_split):
+    import dataclasses
+
+    from hara.labels import LabelVocabulary
+
+    small = {"max_iter": 5, "max_leaf_nodes": 4}
+    scorer = create("hgb", **small).fit(sim_split.train)
+    names = sim_split.train.vocabulary.names
+    other = dataclasses.replace(sim_split.train, vocabulary=LabelVocabulary(tuple(f"x{n}" for n in names), "xnull"))
+    prior = create("hgb", **small).fit(other)
+    with pytest.raises(HaraInputError, match="The prior 'hgb' knows the labels"):
+        Anticipator(scorer, prior=prior)
+    with pytest.raises(HaraInputError, match="class_prior needs 8 non-negative frequencies"):
+        Anticipator(scorer, prior=scorer, class_prior=[1.0, 2.0])
