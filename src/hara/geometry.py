@@ -33,7 +33,7 @@ __all__ = [
     "corner_box_distances", "inverse_transform_points", "invert_poses", "invert_quaternions",
     "matrices_from_quaternions", "point_box_distances", "points_in_plane_frames",
     "quaternions_from_matrices", "ray_box_distances", "ray_plane_intersections",
-    "relative_orientations", "rotate_vectors", "slerp_quaternions", "tilt_angles",
+    "relative_orientations", "rest_height", "rotate_vectors", "slerp_quaternions", "tilt_angles",
     "top_normals", "transform_points", "yaw_quaternions",
 ]
 
@@ -660,3 +660,10 @@ def invert_poses(a: npt.ArrayLike) -> FloatArray:
     pose = np.asarray(a, dtype=np.float64)
     q_inv = pose[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
     return np.concatenate([-rotate_vectors(q_inv, pose[..., :3]), q_inv], axis=-1)
+
+
+def rest_height(q: npt.ArrayLike, size: npt.ArrayLike) -> FloatArray:
+    """Half the vertical extent of boxes with orientations ``q``: the centre height above their support."""
+    rotation = matrices_from_quaternions(q)
+    out: FloatArray = 0.5 * np.sum(np.abs(rotation[..., 2, :]) * np.asarray(size, dtype=np.float64), axis=-1)
+    return out

@@ -51,6 +51,7 @@ from hara import geometry
 from hara.anticipation.state import Candidate, SceneState, lid_angle
 from hara.anticipation.trajectories import Trajectories, cubic_bezier
 from hara.features.heatmaps import object_heatmap, plane_coordinates, plane_heatmap
+from hara.geometry import rest_height
 
 FloatArray = NDArray[np.float64]
 
@@ -158,13 +159,6 @@ def heading(q: npt.ArrayLike) -> FloatArray:
     """Yaw (radians) of the horizontal direction of the local x axis, shape (...)."""
     x_axis = geometry.rotate_vectors(q, np.array([1.0, 0.0, 0.0]))
     out: FloatArray = np.arctan2(x_axis[..., 1], x_axis[..., 0])
-    return out
-
-
-def rest_height(q: npt.ArrayLike, size: npt.ArrayLike) -> FloatArray:
-    """Half the vertical extent of boxes with orientations ``q``: the centre height above their support."""
-    rotation = geometry.matrices_from_quaternions(q)
-    out: FloatArray = 0.5 * np.sum(np.abs(rotation[..., 2, :]) * np.asarray(size, dtype=np.float64), axis=-1)
     return out
 
 

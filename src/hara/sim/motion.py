@@ -206,7 +206,6 @@ def wrap_angle(angle_rad: npt.ArrayLike) -> FloatArray:
 
 def rest_height_offset(orientation: FloatArray, size: npt.ArrayLike) -> float:
     """Half the vertical extent of a box with this orientation: its centre height above its support."""
-    from hara.geometry import matrices_from_quaternions
+    from hara.geometry import rest_height
 
-    rotation = matrices_from_quaternions(orientation)
-    return float(0.5 * np.sum(np.abs(rotation[2, :]) * np.asarray(size, dtype=np.float64)))
+    return float(rest_height(orientation, size))
