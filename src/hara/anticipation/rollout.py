@@ -111,7 +111,7 @@ def rollout_recording(recording: Recording, state: SceneState, trajectories: Tra
     by_hand = by_object | (trajectories.moves == MOVES.index("hand"))
     objects[rows[by_object], n_past:, trajectories.object_index[by_object]] = moved[by_object]
     joints[rows[by_hand], n_past:, trajectories.hand[by_hand]] = hands[by_hand]
-    block = (np.arange(count)[:, None] + 1.0) * BLOCK_S
+    block = (np.arange(count, dtype=np.float64)[:, None] + 1.0) * BLOCK_S
     times = (block + offsets[None, :]).reshape(-1)
     gaze = _held_gaze(recording, state.time_s + past, count, future.size, times)
     rolled = Recording(scene=recording.scene, times_s=times,

@@ -209,7 +209,7 @@ def _upright(q: npt.ArrayLike, *, on_side: bool = False) -> FloatArray:
 
 
 def _tracked(poses: FloatArray) -> NDArray[np.bool_]:
-    return np.isfinite(poses).all(axis=-1)
+    return np.asarray(np.isfinite(poses).all(axis=-1))
 
 
 # --------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hara.cli.app import app, write_json
-from hara.cli.recognition import _data_options, _json_option, _progress, _split
+from hara.cli.common import data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
 if TYPE_CHECKING:
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 @click.option("--model", "model_files", required=True, multiple=True, type=click.Path(path_type=Path),
               help="A model file (hara train) to score the sampled trajectories with; may be repeated, one "
                    "row each.")
-@_data_options
+@data_options
 @click.option("--horizon", "horizon_s", type=click.FloatRange(min=0.1, max=5.0), default=1.0, show_default=True,
               help="How far ahead to anticipate, seconds (0.5, 1 and 2 are the usual ones).")
 @click.option("--top-k", type=click.IntRange(min=1), default=3, show_default=True,
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
               help="Write the first model's anticipated top-k trajectories per validation session to this folder "
                    "(SESSION.anticipation.h5, for `hara view --predictions` and `hara snapshot --predictions`).")
 @click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
-@_json_option
+@json_option
 def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str | None,
                train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
                no_cache: bool, horizon_s: float, top_k: int, every_s: float, data_driven: bool, direct_model: str,
@@ -61,14 +61,14 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
     direct = None if direct_model.lower() == "none" else direct_model
     if direct is not None:
         create(direct)  # an unknown name fails before the work
-    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+    result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                     cache_dir=cache_dir, no_cache=no_cache, default=models[0].training_.get("split"))
     for path, model in zip(model_files, models, strict=True):
         try:
             model.check_inputs(result.validation)
         except HaraInputError as exc:
             raise HaraInputError(f"{path}: {exc}") from None
-    with _progress("anticipating", "step") as bar:
+    with progress_bar("anticipating", "step") as bar:
         rows = run_anticipation(models, result, horizon_s=horizon_s, top_k=top_k, rate_hz=1.0 / every_s,
                                 data_driven=data_driven, direct_model=direct,
                                 progress=lambda message, done, total: bar(done, total))

@@ -4,91 +4,15 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import click
 
 from hara.cli.app import app, write_json
+from hara.cli.common import data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
-
-_SPLITS = ("time", "session", "actor")
-
-
-# --------------------------------------------------------------------------------------
-# Shared options and helpers
-
-
-def _data_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    options = [
-        click.option("--data", "data", required=True, multiple=True, type=click.Path(path_type=Path),
-                     help="A folder of session files (*.h5), or session files; may be repeated."),
-        click.option("--split", type=click.Choice(_SPLITS), default=None,
-                     help="How to hold out validation samples: the end of every session (time, the thesis's), "
-                          "whole sessions, or whole actors. Default: time, or the model's training split."),
-        click.option("--train-fraction", type=float, default=None,
-                     help="Fraction of each session (time split) or of the sessions (session split) that trains "
-                          "[default: 0.8]."),
-        click.option("--validation", "validation", multiple=True,
-                     help="A session name (session split) or actor (actor split) to hold out; may be repeated."),
-        click.option("--rate", "rate_hz", type=float, default=10.0, show_default=True,
-                     help="Samples per second of session time."),
-        click.option("--cache-dir", type=click.Path(path_type=Path), default=None,
-                     help="Feature cache folder [default: .hara-cache in the data folder]."),
-        click.option("--no-cache", is_flag=True, help="Compute features afresh and cache nothing."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def _json_option(func: Callable[..., Any]) -> Callable[..., Any]:
-    return click.option("--json", "json_out", type=click.Path(path_type=Path), default=None,
-                        help="Also write the results as JSON to this file ('-': standard output).")(func)
-
-
-@contextmanager
-def _progress(desc: str, unit: str = "step") -> Iterator[Callable[[int, int], None]]:
-    """A tqdm bar driven by ``progress(done, total)`` callbacks."""
-    from tqdm import tqdm
-
-    bar = tqdm(desc=desc, unit=unit, disable=None, leave=False)
-
-    def update(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.total = total
-        bar.n = done
-        bar.refresh()
-
-    try:
-        yield update
-    finally:
-        bar.close()
-
-
-def _cache_dir(data: Sequence[Path], cache_dir: Path | None, no_cache: bool) -> Path | None:
-    if no_cache:
-        return None
-    if cache_dir is not None:
-        return cache_dir
-    first = data[0]
-    return (first if first.is_dir() else first.parent) / ".hara-cache"
-
-
-def _split(data: Sequence[Path], *, split: str | None, train_fraction: float | None, validation: Sequence[str],
-           rate_hz: float, cache_dir: Path | None, no_cache: bool, default: dict[str, Any] | None = None) -> Any:
-    from hara.evaluation.datasets import DEFAULT_TRAIN_FRACTION, build_split
-
-    how = default or {}
-    chosen = split or str(how.get("split", "time"))
-    if split is None and not validation and chosen != "time":
-        validation = tuple(how.get("validation_sessions", how.get("validation_actors", ())))
-    fraction = train_fraction if train_fraction is not None else float(how.get("train_fraction", DEFAULT_TRAIN_FRACTION))
-    with _progress("features", "session") as progress:
-        return build_split(list(data), split=chosen, train_fraction=fraction, validation=tuple(validation),
-                           rate_hz=rate_hz, cache_dir=_cache_dir(data, cache_dir, no_cache), progress=progress)
 
 
 def _parse_params(pairs: Sequence[str]) -> dict[str, Any]:
@@ -120,11 +44,11 @@ def _echo_table(evaluations: Sequence[Any]) -> None:
 
 @app.command()
 @click.option("--model", "model_name", required=True, help="The recognizer: svm, svm_ovr, svm_proba, svm_nogaze, hgb, ...")
-@_data_options
+@data_options
 @click.option("--out", "out", required=True, type=click.Path(path_type=Path), help="The model file to write.")
 @click.option("--param", "params", multiple=True, help="A model parameter, KEY=VALUE (e.g. C=8 gamma=0.0039); repeatable.")
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
-@_json_option
+@json_option
 def train(model_name: str, data: tuple[Path, ...], split: str | None, train_fraction: float | None,
           validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool, out: Path,
           params: tuple[str, ...], force: bool, json_out: Path | None) -> None:
@@ -140,10 +64,10 @@ def train(model_name: str, data: tuple[Path, ...], split: str | None, train_frac
     if not out.parent.is_dir():
         raise HaraInputError(f"{out}: the folder {out.parent} does not exist.")
     model = create(model_name, **_parse_params(params))
-    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+    result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                     cache_dir=cache_dir, no_cache=no_cache)
     start = time.perf_counter()
-    with _progress(f"training {model_name}", "fit") as progress:
+    with progress_bar(f"training {model_name}", "fit") as progress:
         model.fit(result.train, validation=result.validation, progress=progress)
     fit_s = time.perf_counter() - start
     model.training_ = {"data": [str(d) for d in data], "split": result.how, "fit_s": fit_s,
@@ -162,7 +86,7 @@ def train(model_name: str, data: tuple[Path, ...], split: str | None, train_frac
 
 @app.command()
 @click.option("--model", "model_file", required=True, type=click.Path(path_type=Path), help="A model file (hara train).")
-@_data_options
+@data_options
 @click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write report.md with confusion matrix and timeline PNGs to this folder.")
 @click.option("--predictions", "predictions_out", type=click.Path(path_type=Path), default=None,
@@ -171,7 +95,7 @@ def train(model_name: str, data: tuple[Path, ...], split: str | None, train_frac
 @click.option("--smoothing/--no-smoothing", default=True, show_default=True,
               help="Also report the labels after HMM smoothing of the scores.")
 @click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
-@_json_option
+@json_option
 def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_fraction: float | None,
              validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool,
              report_dir: Path | None, predictions_out: Path | None, smoothing: bool, force: bool,
@@ -187,7 +111,7 @@ def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_
     from hara.models import load_model
 
     model = load_model(model_file)
-    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+    result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                     cache_dir=cache_dir, no_cache=no_cache, default=model.training_.get("split"))
     model.check_inputs(result.validation)
     smoother = smoother_for(result.train) if smoothing else None
@@ -231,7 +155,7 @@ def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: b
 
 
 @app.command()
-@_data_options
+@data_options
 @click.option("--model", "model_name", type=click.Choice(["svm", "svm_nogaze"]), default="svm", show_default=True,
               help="Which feature vector to tune the RBF SVM on (684 or 432).")
 @click.option("--c-exp", "c_exp", nargs=2, type=int, default=(-1, 4), show_default=True,
@@ -248,7 +172,7 @@ def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: b
 @click.option("--seed", type=int, default=0, show_default=True, help="Seeds --max-samples.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write gridsearch.md and the heat map gridsearch.png to this folder.")
-@_json_option
+@json_option
 def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float | None, validation: tuple[str, ...],
                rate_hz: float, cache_dir: Path | None, no_cache: bool, model_name: str, c_exp: tuple[int, int],
                gamma_exp: tuple[int, int], folds: int, method: str, n_jobs: int, scheduler: str | None,
@@ -263,13 +187,13 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
     for name, (first, last) in (("--c-exp", c_exp), ("--gamma-exp", gamma_exp)):
         if last < first:
             raise HaraInputError(f"{name} takes FIRST LAST with FIRST <= LAST. Got {first} {last} instead.")
-    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+    result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                     cache_dir=cache_dir, no_cache=no_cache)
     train = result.train
     if max_samples is not None and max_samples < len(train):
         rows = np.sort(np.random.default_rng(seed).choice(len(train), size=max_samples, replace=False))
         train = train.subset(rows)
-    with _progress(f"grid search ({method})", "task") as progress:
+    with progress_bar(f"grid search ({method})", "task") as progress:
         grid = grid_search(train, model=model_name, Cs=powers_of_two(range(c_exp[0], c_exp[1] + 1)),
                            gammas=powers_of_two(range(gamma_exp[0], gamma_exp[1] + 1)), folds=folds, method=method,
                            n_jobs=n_jobs, scheduler=scheduler, progress=progress)
@@ -293,7 +217,7 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
 
 
 @app.command("learning-curve")
-@_data_options
+@data_options
 @click.option("--model", "model_name", default="svm", show_default=True, help="The recognizer to train.")
 @click.option("--param", "params", multiple=True, help="A model parameter, KEY=VALUE; repeatable.")
 @click.option("--fractions", default="0.025,0.05,0.1,0.125,0.25,0.5,0.75,1", show_default=True,
@@ -304,7 +228,7 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
 @click.option("--jobs", "n_jobs", type=click.IntRange(min=1), default=2, show_default=True, help="Parallel fits.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write learning_curve.md and learning_curve.png to this folder.")
-@_json_option
+@json_option
 def learning_curve_command(data: tuple[Path, ...], split: str | None, train_fraction: float | None,
                            validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool,
                            model_name: str, params: tuple[str, ...], fractions: str, repeats: str | None, seed: int,
@@ -320,9 +244,9 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
         except ValueError:
             raise HaraInputError(f"Expected comma-separated numbers. Got {text!r} instead.") from None
 
-    result = _split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
+    result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                     cache_dir=cache_dir, no_cache=no_cache)
-    with _progress(f"learning curve ({model_name})", "fit") as progress:
+    with progress_bar(f"learning curve ({model_name})", "fit") as progress:
         curve = learning_curve(result.train, result.validation, model=model_name, params=_parse_params(params),
                                fractions=numbers(fractions, float),
                                repeats=None if repeats is None else numbers(repeats, int), seed=seed, n_jobs=n_jobs,
@@ -353,7 +277,7 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
 @click.option("--models", default=None, help="Comma-separated models [default: svm,svm_nogaze,hgb].")
 @click.option("--anticipation/--no-anticipation", default=True, show_default=True,
               help="Also anticipate 1 s ahead with the trained models (hara anticipate's rows).")
-@_json_option
+@json_option
 def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None, models: str | None,
          anticipation: bool, json_out: Path | None) -> None:
     """Simulate labeled sessions, train and evaluate svm, svm_nogaze and hgb (gradient-boosted trees),

@@ -155,7 +155,7 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
     list of Path
         The files written.
     """
-    from hara.evaluation.report import plot_confusion
+    from hara.evaluation.report import plot_confusion, report_header, write_markdown
     from hara.viz.snapshot import save_snapshot
 
     out = Path(out_dir)
@@ -164,7 +164,7 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
     if not rows:
         return written
     horizon = rows[0].horizon_s
-    sections = [f"# {title}", preamble,
+    sections = [*report_header(title, preamble),
                 f"## Anticipation {horizon:g} s ahead (thesis Table 6.2)",
                 f"{len(rows[0].true_ids)} validation samples at 1 Hz. Top-3 accuracy: the true label {horizon:g} s "
                 "later is among the three best labels; top-1 macro F1 and per-class F1 of the best label; latency "
@@ -198,7 +198,5 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
             figures.insert(0, f"One step of {best.name} at {time_s:.0f} s: the three best trajectories in their "
                               f"labels' colours.\n\n![example]({png.name})")
     sections += ["## Figures", *figures]
-    report = out / "anticipation.md"
-    report.write_text("\n\n".join(s for s in sections if s) + "\n", encoding="utf-8")
-    written.append(report)
+    written.append(write_markdown(out / "anticipation.md", sections))
     return written

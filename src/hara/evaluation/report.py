@@ -188,6 +188,17 @@ def timing_table(evaluations: Sequence[Evaluation]) -> str:
     return "\n".join(lines)
 
 
+def report_header(title: str, preamble: str = "") -> list[str]:
+    """The first sections of a Markdown report: its title and, when given, a preamble."""
+    return [f"# {title}", preamble] if preamble else [f"# {title}"]
+
+
+def write_markdown(path: Path, sections: Sequence[str]) -> Path:
+    """The non-empty sections, a blank line apart, as a UTF-8 Markdown file."""
+    path.write_text("\n\n".join(section for section in sections if section) + "\n", encoding="utf-8")
+    return path
+
+
 def write_evaluation_report(
     out_dir: str | Path,
     evaluations: Sequence[Evaluation],
@@ -207,7 +218,7 @@ def write_evaluation_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    sections = [f"# {title}", preamble] if preamble else [f"# {title}"]
+    sections = report_header(title, preamble)
     sections += ["## Frame-wise F1 (thesis Table 6.1)", results_table(evaluations)]
     if any(r.smoothed_frame is not None for r in evaluations):
         sections += ["### With HMM smoothing", results_table(evaluations, smoothed=True)]
@@ -229,7 +240,5 @@ def write_evaluation_report(
     for heading, body in extra_sections:
         sections += [f"## {heading}", body]
     sections += ["## Figures", *figures]
-    report = out / "report.md"
-    report.write_text("\n\n".join(s for s in sections if s) + "\n", encoding="utf-8")
-    written.append(report)
+    written.append(write_markdown(out / "report.md", sections))
     return written
