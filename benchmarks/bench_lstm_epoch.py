@@ -6,7 +6,9 @@ on the values). Prints one row per model and configuration: seconds per training
 (batch 512: forward, backward and optimizer step; wall clock) and the CPU seconds the
 process spent on it (on a busy machine the wall time grows, the CPU time much less; with
 one thread the CPU time is what a quiet core would take). The target is 60 s or less per
-training epoch on 2 cores.
+training epoch on 2 cores. The times are those of one network: a configuration with
+``members`` > 1 (the improved one: 3) trains that many networks, one after another, so its
+whole training takes ``members`` times as many such epochs (the last column).
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ def main() -> None:
     device = torch.device(args.device)
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{args.threads} threads, device {device}, {args.samples} sequences, batch 512")
-    print(f"{'model':18s} {'config':9s} {'epoch_s':>8s} {'cpu_s':>8s}")
+    print(f"{'model':18s} {'config':9s} {'epoch_s':>8s} {'cpu_s':>8s} {'members':>8s} {'x members':>10s}")
     for model in args.models:
         for base in (THESIS_CONFIG, IMPROVED_CONFIG):
             config = LstmConfig(**{**base.to_dict(), "max_epochs": args.epochs, "patience": args.epochs,
@@ -78,7 +80,8 @@ def main() -> None:
                 history = fit_network(net, train, labels, val, val_labels, config=config, classes=classes,
                                       device=device, progress=False)
                 cpu = (time.process_time() - cpu_start) / history.epochs
-            print(f"{model:18s} {config.name:9s} {min(history.epoch_s):8.1f} {cpu:8.1f}", flush=True)
+            print(f"{model:18s} {config.name:9s} {min(history.epoch_s):8.1f} {cpu:8.1f} {config.members:8d} "
+                  f"{config.members * min(history.epoch_s):10.1f}", flush=True)
 
 
 if __name__ == "__main__":

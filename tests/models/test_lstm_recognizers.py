@@ -176,3 +176,59 @@ def test_trains_on_a_dataset_of_session_files(sim_dir):
     scores = model.scores(split.validation)
     assert scores.shape == (len(split.validation), len(split.validation.vocabulary))
     assert model.training_["n_fit"] + model.training_["n_early_stopping"] == len(split.train)
+
+
+def test_an_ensemble_averages_its_members(data, tmp_path):
+    from hara.models.lstm import EnsembleNetwork
+
+    inputs = data.inputs("sequence")
+    small = ArrayData(take_inputs(inputs, np.arange(300)), data.label_ids[:300], data.vocabulary)
+    config = {**IMPROVED_CONFIG.to_dict(), "members": 2}
+    calls = []
+    png = tmp_path / "curves.png"
+    model = create("lstm_structural", config=config, seed=4, curves=str(png), **FAST).fit(
+        small, progress=lambda done, total: calls.append((done, total)))
+    assert isinstance(model.network_, EnsembleNetwork) and len(model.network_.members) == 2
+    runs = model.training_["members"]
+    assert [run["seed"] for run in runs] == [4, 5]
+    assert all(run["n_fit"] + run["n_early_stopping"] == 300 for run in runs)
+    assert runs[0]["n_fit"] == model.training_["n_fit"]
+    # Progress counts the epochs of both members and ends where it is done.
+    assert [done for done, _ in calls] == list(range(1, len(calls) + 1)) and calls[0][1] == 4
+    assert calls[-1][0] == sum(run["epochs"] for run in runs) == calls[-1][1]
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    # The first member is the network one member alone would train; scores average the members'.
+    single = create("lstm_structural", config={**config, "members": 1}, seed=4, **FAST).fit(small)
+    sequences = _tensors(small)
+    with torch.no_grad():
+        first = torch.softmax(model.network_.members[0](sequences).double(), dim=1).numpy()
+        second = torch.softmax(model.network_.members[1](sequences).double(), dim=1).numpy()
+    classes = np.searchsorted(np.arange(len(data.vocabulary)), model.classes_)
+    assert_allclose(single.scores(small)[:, classes], first, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(first, second)
+    assert_allclose(model.scores(small)[:, classes], (first + second) / 2, rtol=1e-5, atol=1e-6)
+    path = tmp_path / "ensemble.hara-model"
+    model.save(path)
+    loaded = load_model(path)
+    assert_array_equal(loaded.scores(small), model.scores(small))
+    assert [h.epochs for h in loaded.member_histories_] == [run["epochs"] for run in runs]
+
+
+def _tensors(data):
+    from hara.models.lstm_inputs import sequence_tensors
+
+    return sequence_tensors(data.inputs("sequence"))
+
+
+def test_a_model_file_with_a_bad_member_count_is_refused(data, tmp_path):
+    from hara.models.container import read_model_file, write_model_file
+
+    inputs = data.inputs("sequence")
+    small = ArrayData(take_inputs(inputs, np.arange(200)), data.label_ids[:200], data.vocabulary)
+    path = tmp_path / "model.hara-model"
+    create("lstm", seed=0, **ONE).fit(small).save(path)
+    contents = read_model_file(path)
+    contents.config["state"]["architecture"]["members"] = 0
+    write_model_file(path, contents, force=True)
+    with pytest.raises(HaraInputError, match="member count must be a whole number >= 1, not 0"):
+        load_model(path)

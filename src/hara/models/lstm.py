@@ -23,8 +23,10 @@ uses the validation data given to :meth:`fit`, as the thesis did.
 
 from __future__ import annotations
 
+import math
 import time
 from abc import abstractmethod
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -87,6 +89,19 @@ class StackedLstmClassifier(nn.Module):
         return self.classify(batch["sequences"])
 
 
+class EnsembleNetwork(nn.Module):
+    """Several trained networks as one: ``forward(batch)`` returns the logarithm of their mean
+    class probabilities, so its softmax is the average of the members' softmax outputs."""
+
+    def __init__(self, members: Sequence[nn.Module]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        log_probabilities = torch.stack([torch.log_softmax(member(batch), dim=1) for member in self.members])
+        return torch.logsumexp(log_probabilities, dim=0) - math.log(len(self.members))
+
+
 class SimpleLstmNetwork(nn.Module):
     """The simple model on pose batches: item vectors concatenated per step, then
     :class:`StackedLstmClassifier` (the column order of :meth:`SequenceInputs.simple`)."""
@@ -127,7 +142,7 @@ def network_architecture(config: LstmConfig, *, objects: int, joints: int, pair_
                          classes: int, object_sizes: bool) -> dict[str, Any]:
     """The plain-JSON description of a network that a model file stores and rebuilds from."""
     keys = ("normalize_inputs", "validity_inputs", "canonical_quaternions", "object_gaze_pairs", "relations",
-            "pair_poses", "shift_m", "dropout", "pooling", "head_units")
+            "pair_poses", "shift_m", "dropout", "pooling", "head_units", "members")
     described = {key: getattr(config, key) for key in keys}
     described["normalize"] = described.pop("normalize_inputs")
     described["validity"] = described.pop("validity_inputs")
@@ -227,60 +242,78 @@ class TorchSequenceRecognizer(Recognizer):
         started = time.perf_counter()
         targets = torch.from_numpy(np.searchsorted(self.classes_, label_ids).astype(np.int64))
         tensors = sequence_tensors(inputs)
+        given: tuple[dict[str, torch.Tensor], torch.Tensor] | None = None
         if self.stop_on == "validation":
             assert validation is not None
             val_inputs, val_labels = validation
             assert isinstance(val_inputs, SequenceInputs)
             self.input_spec_.require_compatible(type(self.input_spec_).of(val_inputs), source="The training data")
             known = np.isin(val_labels, self.classes_)  # labels never trained on cannot count in the loss
-            val_tensors = take_batch(sequence_tensors(val_inputs), torch.from_numpy(np.flatnonzero(known)))
-            val_targets = torch.from_numpy(np.searchsorted(self.classes_, val_labels[known]).astype(np.int64))
-            train_tensors, train_targets = tensors, targets
-        else:
-            held = holdout_blocks(targets.numel(), fraction=config.validation_fraction,
-                                  block=config.validation_block, seed=self.seed)
-            train_rows, val_rows = torch.from_numpy(np.flatnonzero(~held)), torch.from_numpy(np.flatnonzero(held))
-            train_tensors, train_targets = take_batch(tensors, train_rows), targets[train_rows]
-            val_tensors, val_targets = take_batch(tensors, val_rows), targets[val_rows]
+            given = (take_batch(sequence_tensors(val_inputs), torch.from_numpy(np.flatnonzero(known))),
+                     torch.from_numpy(np.searchsorted(self.classes_, val_labels[known]).astype(np.int64)))
         architecture = network_architecture(
             config, objects=len(inputs.object_names), joints=len(inputs.joint_names),
             pair_joints=tuple(inputs.pair_joints), classes=int(self.classes_.size),
             object_sizes=config.object_sizes and scene_sizes(inputs.object_names) is not None)
         sizes = scene_sizes(inputs.object_names) if architecture["object_sizes"] else None
         device = choose_device(self.device or None)
-        with seeded(self.seed, threads=config.threads if device.type == "cpu" else 0):
-            encoder = build_encoder(architecture, object_properties(inputs), sizes)
-            if config.normalize_inputs:
-                encoder.fit_statistics(train_tensors)
-            network = self._build_network(architecture, encoder)
-            callback = _EpochCallback(progress, config.max_epochs)
-            history = fit_network(network, train_tensors, train_targets, val_tensors, val_targets,
-                                  config=config, classes=int(self.classes_.size), device=device,
-                                  progress=self.progress_bar, epoch_bar=progress is None, description=self.name,
-                                  on_epoch=callback)
-        self.network_ = network.cpu().eval()
+        callback = _EpochCallback(progress, config.max_epochs, config.members)
+        networks, histories, runs = [], [], []
+        for member in range(config.members):
+            # Member m: seed + m for its initialization, shuffling and held-out blocks.
+            seed = self.seed + member
+            if given is None:
+                held = holdout_blocks(targets.numel(), fraction=config.validation_fraction,
+                                      block=config.validation_block, seed=seed)
+                train_rows, val_rows = torch.from_numpy(np.flatnonzero(~held)), torch.from_numpy(np.flatnonzero(held))
+                train_tensors, train_targets = take_batch(tensors, train_rows), targets[train_rows]
+                val_tensors, val_targets = take_batch(tensors, val_rows), targets[val_rows]
+            else:
+                (train_tensors, train_targets), (val_tensors, val_targets) = (tensors, targets), given
+            description = self.name if config.members == 1 else f"{self.name} {member + 1}/{config.members}"
+            with seeded(seed, threads=config.threads if device.type == "cpu" else 0):
+                encoder = build_encoder(architecture, object_properties(inputs), sizes)
+                if config.normalize_inputs:
+                    encoder.fit_statistics(train_tensors)
+                network = self._build_network(architecture, encoder)
+                history = fit_network(network, train_tensors, train_targets, val_tensors, val_targets,
+                                      config=config, classes=int(self.classes_.size), device=device,
+                                      progress=self.progress_bar, epoch_bar=progress is None,
+                                      description=description, on_epoch=callback)
+            callback.member_done(history.epochs)
+            networks.append(network.cpu().eval())
+            histories.append(history)
+            best = history.val_macro_f1[history.best_epoch] if history.best_epoch >= 0 else None
+            runs.append({"seed": seed, "n_fit": int(train_targets.numel()), "n_early_stopping": int(val_targets.numel()),
+                         "epochs": history.epochs, "best_epoch": history.best_epoch, "best_val_macro_f1": best})
+        self.network_ = networks[0] if len(networks) == 1 else EnsembleNetwork(networks).eval()
         self.architecture_ = architecture
         self.config_ = config
-        self.history_ = history
+        self.history_ = histories[0]
+        self.member_histories_ = histories
         self.training_ = {
             "config": config.to_dict(),
             "stop_on": self.stop_on,
-            "n_fit": int(train_targets.numel()),
-            "n_early_stopping": int(val_targets.numel()),
+            "n_fit": runs[0]["n_fit"],
+            "n_early_stopping": runs[0]["n_early_stopping"],
             "object_sizes": bool(architecture["object_sizes"]) if config.object_sizes else None,
             "device": str(device),
-            "epochs": history.epochs,
-            "best_epoch": history.best_epoch,
+            "epochs": histories[0].epochs,
+            "best_epoch": histories[0].best_epoch,
             "fit_s": time.perf_counter() - started,
-            "history": history.to_dict(),
+            "history": histories[0].to_dict(),
         }
+        if config.members > 1:
+            # The first member's numbers stand above (one network's run); all of them here.
+            self.training_["members"] = runs
         if self.curves:
             self.plot_learning_curves(self.curves)
 
     def plot_learning_curves(self, path: str | Path) -> Path:
         """The learning curves of the training run as a PNG (thesis Figure 6.4)."""
         self._require_fitted()
-        return plot_learning_curves(self.history_, path, title=f"{self.name} ({self._resolved_config().name})")
+        return plot_learning_curves(self.member_histories_, path,
+                                    title=f"{self.name} ({self._resolved_config().name})")
 
     # ----------------------------------------------------------------------------------
     # Prediction
@@ -301,7 +334,8 @@ class TorchSequenceRecognizer(Recognizer):
     def _get_state(self) -> ModelState:
         # The history lives in the state too: callers may replace ``training_`` (hara train does).
         return ModelState(config={"architecture": self.architecture_, "lstm_config": self.config_.to_dict(),
-                                  "history": self.history_.to_dict()},
+                                  "history": self.history_.to_dict(),
+                                  "member_histories": [history.to_dict() for history in self.member_histories_]},
                           blobs={"weights": state_to_bytes(self.network_)})
 
     def _set_state(self, state: ModelState, *, source: str) -> None:
@@ -314,24 +348,39 @@ class TorchSequenceRecognizer(Recognizer):
         if int(architecture["objects"]) != len(self.input_spec_.object_names) or \
                 int(architecture["joints"]) != len(self.input_spec_.joint_names):
             raise HaraInputError(f"{source}: the network's objects and joints do not match its input description.")
-        network = self._build_network(architecture, build_encoder(architecture))
+        members = architecture.get("members", 1)
+        if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+            raise HaraInputError(f"{source}: the network's member count must be a whole number >= 1, not {members!r}.")
+        networks = [self._build_network(architecture, build_encoder(architecture)) for _ in range(members)]
+        network = networks[0] if members == 1 else EnsembleNetwork(networks)
         load_state_bytes(network, state.blobs["weights"], source=source)
         self.network_ = network.eval()
         self.architecture_ = dict(architecture)
         self.config_ = LstmConfig.from_dict(state.config["lstm_config"])
         self.history_ = History.from_dict(state.config.get("history", {}))
+        self.member_histories_ = [History.from_dict(data) for data in state.config.get("member_histories", [])] \
+            or [self.history_]
 
 
 class _EpochCallback:
-    """Reports finished epochs to the interface's ``progress(done, total)``."""
+    """Reports finished epochs, over all members, to the interface's ``progress(done, total)``."""
 
-    def __init__(self, progress: ProgressCallback | None, total: int) -> None:
+    def __init__(self, progress: ProgressCallback | None, max_epochs: int, members: int) -> None:
         self.progress = progress
-        self.total = total
+        self.max_epochs = max_epochs
+        self.members_left = members
+        self.done_before = 0
 
     def __call__(self, done: int, history: History) -> None:
-        if self.progress is not None:
-            self.progress(done, self.total if not history.stopped_early else done)
+        if self.progress is None:
+            return
+        # The running member may still take all of its epochs unless it stopped early.
+        running = done if history.stopped_early else self.max_epochs
+        self.progress(self.done_before + done, self.done_before + running + (self.members_left - 1) * self.max_epochs)
+
+    def member_done(self, epochs: int) -> None:
+        self.done_before += epochs
+        self.members_left -= 1
 
 
 @register("lstm")
@@ -350,5 +399,5 @@ class LstmImprovedRecognizer(LstmRecognizer):
     default_config: ClassVar[str] = "improved"
 
 
-__all__ = ["LstmImprovedRecognizer", "LstmRecognizer", "SimpleLstmNetwork", "StackedLstmClassifier",
+__all__ = ["EnsembleNetwork", "LstmImprovedRecognizer", "LstmRecognizer", "SimpleLstmNetwork", "StackedLstmClassifier",
            "TorchSequenceRecognizer", "build_encoder", "network_architecture", "scene_sizes"]
