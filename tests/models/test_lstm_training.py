@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose, assert_array_equal  # noqa: E402
 
 from hara.errors import HaraInputError  # noqa: E402
 from hara.models.lstm import StackedLstmClassifier  # noqa: E402
-from hara.models.lstm_sanity import sanity_trajectories  # noqa: E402
+from hara.models.lstm_sanity import least_squares_classes, sanity_trajectories  # noqa: E402
 from hara.models.torch_training import (  # noqa: E402
     IMPROVED_CONFIG,
     THESIS_CONFIG,
@@ -189,3 +189,16 @@ def test_sanity_trajectories():
     assert_array_equal(sequences, again)
     with pytest.raises(HaraInputError, match="count must be a whole number >= 1. Got 0 instead"):
         sanity_trajectories(0, seed=0)
+
+
+def test_least_squares_fit_of_the_sanity_shape():
+    clean, labels = sanity_trajectories(2000, seed=3, noise_m=0.0)
+    assert_array_equal(least_squares_classes(clean), labels)  # no noise: every class right
+    noisy, labels = sanity_trajectories(20000, seed=3)
+    accuracy = np.mean(least_squares_classes(noisy) == labels)
+    # The fitted target errs by sigma = 0.01 / |shape| = 0.0127; a target at distance d from
+    # one of the 7 inner borders crosses it with probability Phi(-d / sigma), which integrates
+    # to sigma / sqrt(2 pi) per side; targets have density 1/2: 7 * 0.4 * sigma = 3.6 % wrong.
+    assert 0.95 < accuracy < 0.975
+    with pytest.raises(HaraInputError, match="22 steps have 11 points each"):
+        least_squares_classes(noisy[:, :5])

@@ -67,5 +67,29 @@ def sanity_trajectories(
     lateral = targets[:, None] * (3 * progress**2 - 2 * progress**3)[None, :]
     forward = np.broadcast_to(progress, lateral.shape)
     points = np.stack([lateral, forward], axis=-1) + rng.normal(0.0, noise_m, size=lateral.shape + (2,))
-    labels = np.minimum(((targets + 1.0) / 2.0 * classes).astype(np.int64), classes - 1)
-    return points.astype(np.float32), labels
+    return points.astype(np.float32), target_classes(targets, classes)
+
+
+def target_classes(targets: NDArray[np.float64], classes: int = 8) -> NDArray[np.int64]:
+    """The bin of each target x over [-1, 1) (values outside go to the end bins)."""
+    bins = np.floor((np.asarray(targets) + 1.0) / 2.0 * classes).astype(np.int64)
+    return np.clip(bins, 0, classes - 1)
+
+
+def least_squares_classes(sequences: NDArray[np.floating], *, steps: int = 22, classes: int = 8) -> NDArray[np.int64]:
+    """The classes that the known trajectory shape gives: the target x fitted by least squares
+    to the observed lateral positions (the maximum-likelihood fit under the Gaussian noise),
+    then binned. What a model can reach on this data is about what this reaches.
+
+    Parameters
+    ----------
+    sequences : array, shape (count, steps // 2, 2)
+        As returned by :func:`sanity_trajectories` with the same ``steps``.
+    """
+    progress = np.linspace(0.0, 1.0, steps)[: steps // 2]
+    shape = 3 * progress**2 - 2 * progress**3
+    lateral = np.asarray(sequences, dtype=np.float64)[..., 0]
+    if lateral.shape[1:] != shape.shape:
+        raise HaraInputError(f"Sanity sequences of {steps} steps have {shape.size} points each; "
+                             f"got {lateral.shape[1:] or 'no'} instead.")
+    return target_classes(lateral @ shape / (shape @ shape), classes)
