@@ -18,15 +18,17 @@ Two configurations (thesis 4.2 and 6.3.2, DESIGN.md 6):
     beside the object properties, quaternions on one hemisphere, dropout 0.2 before the
     softmax layer; in the structural model also object-gaze pairs, pairs described by their
     relation (offset, distance, relative rotation, position to the gaze ray) instead of both
-    absolute poses, and random horizontal shifts of the training sequences (0.3 m); the
-    thesis's patience of 10 epochs, counted on the validation macro F1 (see below).
+    absolute poses, random horizontal shifts of the training sequences (0.3 m), each item
+    type's outputs merged by their sum and their maximum (the thesis: the sum) and a hidden
+    ReLU layer of 64 units before the softmax layer; the thesis's patience of 10 epochs,
+    counted on the validation macro F1 (see below).
 
 Any configuration can train an ensemble (``members`` > 1): networks with seeds ``seed``,
 ``seed + 1``, ..., each with its own held-out blocks, whose class probabilities are averaged.
-The improved configuration trains one network: on the simulated dataset of seed 2 (the second
-of ``hara demo --seeds 2``), three members gave macro F1 0.696 against 0.693 for the first alone
-(members 0.693, 0.696, 0.671), at three times the training time; the members agree, so the
-spread over seeds is the data's more than the training's.
+The improved configuration trains one network. Measured 2026-12-14 with the structural
+model before its sum-and-maximum merge and hidden layer, on the simulated datasets of seeds
+1-3 (those of ``hara demo --seeds 3``): three members reached macro F1 0.773, 0.696, 0.697
+where the first member alone reached 0.749, 0.693, 0.648, for three times the training time.
 
 Why the improved configuration stops on macro F1 (2026-12-13): with balanced class weights
 the validation loss is dominated by a few confident mistakes on the rare classes and starts
@@ -36,6 +38,13 @@ kept epoch 4 of 14, validation accuracy 0.52, while epoch 14 reached 0.65). Stop
 keeping the best weights and halving the learning rate on the validation macro F1 (the
 metric the models are judged by, on samples held out of the training data) follows the
 measure that matters; the thesis configuration keeps the thesis's loss criterion.
+
+Why the improved structural model merges by sum and maximum and has a hidden layer
+(2026-12-14): a sum dilutes the one item being handled among all the others of its type, and a
+softmax straight on the sums can only weigh them linearly; with both changes the default
+simulated datasets of seeds 1-5 reached macro F1 0.754, 0.762, 0.752, 0.727, 0.727 (mean
+0.744 +- 0.016) instead of 0.749, 0.693, 0.648, 0.647, 0.757 (0.699 +- 0.053), the SVM on the
+same data 0.773 +- 0.026 (``benchmarks/bench_lstm_simulated.py``).
 
 Determinism: everything random (initialization, shuffling, dropout) draws from the global
 torch generator seeded inside :func:`seeded`, which restores the caller's generator state and
@@ -232,6 +241,8 @@ IMPROVED_CONFIG = LstmConfig(
     pair_poses=False,
     shift_m=0.3,
     dropout=0.2,
+    pooling="sum_max",
+    head_units=64,
 )
 
 
