@@ -5,7 +5,9 @@ One LSTM per item type, shared by all items of that type: objects and skeleton j
 each; the joints of pairs are the head and the hands). Every item's sequence goes through
 its type's LSTM; the last step's outputs of one type are summed over the items that were
 observed at some step of the sequence (an item missing for the whole second adds nothing),
-the six sums are concatenated, and a dense softmax gives one score per label.
+the six sums are concatenated, and a dense softmax gives one score per label. The improved
+configuration adds object-gaze pairs and relation features, merges by sum and maximum, and
+puts a hidden layer of 64 units before the softmax (see :class:`StructuralLstmNetwork`).
 
 ==============================  =========================================================
 name                            model
