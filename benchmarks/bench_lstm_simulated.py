@@ -51,18 +51,10 @@ DEFAULT_SEEDS = (1, 2, 3, 4, 5)
 def prepare(data: Path, seed: int, minutes: float, sessions: int) -> Path:
     """Simulate and write the sessions of one seed and fill their feature cache (once)."""
     from hara.evaluation.datasets import build_split
-    from hara.recording_file import write_recording
-    from hara.sim import simulate
+    from hara.sim import simulated_dataset
 
-    folder = data / f"seed{seed}"
-    done = folder / "done"
-    if done.exists():
-        return folder
-    folder.mkdir(parents=True, exist_ok=True)
-    for index, recording in enumerate(simulate(minutes=minutes, sessions=sessions, seed=seed)):
-        write_recording(folder / f"session{index}.h5", recording, force=True)
+    folder = simulated_dataset(data / f"seed{seed}", minutes=minutes, sessions=sessions, seed=seed)
     build_split(folder, cache_dir=folder / "cache")
-    done.write_text("")
     return folder
 
 

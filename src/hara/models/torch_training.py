@@ -409,20 +409,11 @@ def predict_logits(network: nn.Module, inputs: Mapping[str, torch.Tensor], *, ba
 
 
 def macro_f1_score(truth: torch.Tensor, predicted: torch.Tensor, classes: int) -> float:
-    """Mean F1 over the classes that occur in ``truth`` or ``predicted`` (0 for none).
+    """Mean F1 over the classes that occur in ``truth`` or ``predicted`` (0 for none): the
+    macro F1 of :func:`hara.evaluation.metrics.frame_metrics` on int64 label index tensors."""
+    from hara.evaluation.metrics import frame_metrics
 
-    ``truth`` and ``predicted`` are int64 label indices of one shape; as scikit-learn's
-    ``f1_score(average="macro")`` over the labels present.
-    """
-    truth, predicted = truth.reshape(-1).cpu(), predicted.reshape(-1).cpu()
-    true_count = torch.bincount(truth, minlength=classes).double()
-    predicted_count = torch.bincount(predicted, minlength=classes).double()
-    hits = torch.bincount(truth[truth == predicted], minlength=classes).double()
-    present = (true_count + predicted_count) > 0
-    if not present.any():
-        return 0.0
-    f1 = 2 * hits[present] / (true_count[present] + predicted_count[present])
-    return float(f1.mean())
+    return frame_metrics(truth.reshape(-1).cpu().numpy(), predicted.reshape(-1).cpu().numpy(), classes).macro_f1
 
 
 def _evaluate(network: nn.Module, inputs: Batch, labels: torch.Tensor, loss_fn: nn.Module,
