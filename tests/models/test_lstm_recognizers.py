@@ -116,6 +116,7 @@ def test_progress_callback_and_learning_curves(data, tmp_path):
     ({"seed": 1.5}, "The seed of 'lstm' must be a whole number. Got 1.5 instead"),
     ({"stop_on": "never"}, "stop_on of 'lstm' must be one of holdout, validation. Got 'never' instead"),
     ({"config": {"batch_size": -2}}, "batch_size must be a whole number >= 1, not -2"),
+    ({"config": {"members": 0}}, "members must be a whole number >= 1, not 0"),
 ])
 def test_bad_parameters_are_refused(params, match, data):
     with pytest.raises(HaraInputError, match=match):
