@@ -1,0 +1,1 @@
+"""Live capture: NatNet and Pupil protocols and clients, stand-in devices, recorder."""
