@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.hara-installed
 DEMO_DIR ?= demo_out
 
-.PHONY: demo test install clean lock
+.PHONY: demo test lint install clean lock
 
 install: $(STAMP)
 
@@ -22,8 +22,14 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/hara demo --out $(DEMO_DIR)
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q
+# Lint and type-check, then run the suite on both cores (pytest-xdist); `-m "not slow"` skips
+# the end-to-end runs of whole commands.
+test: lint
+	$(BIN)/python -m pytest -q -n 2 --dist loadscope
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy src
 
 # Re-resolve the pins after changing dependencies in pyproject.toml.
 lock:

@@ -43,11 +43,10 @@ def main() -> None:
     from hara.anticipation import Anticipator, seed_for_time
     from hara.anticipation.anticipator import current_inputs
     from hara.anticipation.rollout import rollout_recording
+    from hara.data.datasets import build_split
     from hara.evaluation.anticipation import anticipation_samples, direct_training_set, limited_threads
-    from hara.evaluation.datasets import build_split
     from hara.evaluation.demo import DEFAULT_MINUTES, DEFAULT_SESSIONS
     from hara.models import create
-    from hara.models.inputs import inputs_from_recording
     from hara.recording_file import read_recording
     from hara.sim import simulated_dataset
 
@@ -82,7 +81,7 @@ def main() -> None:
                     b = time.perf_counter()
                     rolled, times = rollout_recording(recording, state, trajectories, 1.0)
                     c = time.perf_counter()
-                    inputs = inputs_from_recording(model.input_kind, rolled, times)
+                    inputs = model.input_kind.compute(rolled, times)
                     d = time.perf_counter()
                     model.scores(inputs)
                     e = time.perf_counter()

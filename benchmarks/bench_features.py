@@ -25,9 +25,8 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from hara.data.inputs import SVM684, WINDOW_MARGIN_S, input_window  # noqa: E402
 from hara.features import (  # noqa: E402
-    LIVE_WINDOW_S,
-    live_svm_features,
     object_heatmap,
     sequence_inputs,
     svm_features,
@@ -132,7 +131,8 @@ def main() -> None:
           f"{len(recording.scene.objects)} objects, {len(recording.gaze)} gaze samples "
           f"(made in {time.perf_counter() - start:.1f} s); {samples.size} samples at 10 Hz")
 
-    window = recording.window(float(recording.times_s[-1]) - LIVE_WINDOW_S, float(recording.times_s[-1]) + 1.0)
+    newest = float(recording.times_s[-1])
+    window = input_window(recording, newest, SVM684.reach_s)
     scene = recording.scene
     table = scene.index("bigtable")
     hand = scene.skeleton.index(scene.skeleton.right_hand)
@@ -148,8 +148,8 @@ def main() -> None:
          median_time(lambda: svm_features(recording, samples, gaze=False), args.repeats), None),
         ("LSTM inputs (11 steps), a tenth of the session", sequence_samples.size,
          median_time(lambda: sequence_inputs(recording, sequence_samples), args.repeats), None),
-        (f"684 vector, newest frame of a {LIVE_WINDOW_S:g} s live window", 1,
-         median_time(lambda: live_svm_features(window), 2000, warm_up=100), 1e-3),
+        (f"684 vector, newest frame of a {SVM684.reach_s + WINDOW_MARGIN_S:g} s live window", 1,
+         median_time(lambda: svm_features(window, [newest]), 2000, warm_up=100), 1e-3),
         (f"object heatmap, bigtable top face ({scene.objects[table].size[0] * 100:.0f} x "
          f"{scene.objects[table].size[1] * 100:.0f} cm, 5 cm cells)", 1,
          median_time(lambda: object_heatmap(table_pose, scene.sizes[table], hand_point, faces=("top",)), 2000,

@@ -1,6 +1,6 @@
 """The thesis's sanity check of the simple LSTM (thesis 6.3.2, issue 7).
 
-75,000 synthetic 2D trajectories (:mod:`hara.models.lstm_sanity`), the first half of each
+75,000 synthetic 2D trajectories (:mod:`hara.sim.sanity`), the first half of each
 fed to the simple LSTM (3 x LSTM(32), dense softmax(8)) with the thesis configuration
 (RMSprop 1e-3, batch 512, early stopping after 10 epochs without validation-loss
 improvement) or, with ``--config improved``, the training of the improved configuration
@@ -26,12 +26,6 @@ import numpy as np
 import torch
 
 from hara.models.lstm import StackedLstmClassifier
-from hara.models.lstm_sanity import (
-    SANITY_TRAIN_FRACTION,
-    SANITY_TRAJECTORIES,
-    least_squares_classes,
-    sanity_trajectories,
-)
 from hara.models.torch_training import (
     CONFIG_NAMES,
     LstmConfig,
@@ -42,6 +36,12 @@ from hara.models.torch_training import (
     plot_learning_curves,
     predict_logits,
     seeded,
+)
+from hara.sim.sanity import (
+    SANITY_TRAIN_FRACTION,
+    SANITY_TRAJECTORIES,
+    least_squares_classes,
+    sanity_trajectories,
 )
 
 

@@ -3,7 +3,7 @@
 For every seed the lab is simulated (``hara.sim.simulate(minutes, sessions, seed)``; by
 default the dataset of ``hara demo``: its minutes and sessions per seed, seeds 1..5), the
 sessions are written as session files and split by the thesis's protocol
-(:func:`hara.evaluation.datasets.build_split`: trimmed, 10 Hz, first 80 % of each session
+(:func:`hara.data.datasets.build_split`: trimmed, 10 Hz, first 80 % of each session
 trains, the last 20 % validates); each model is trained on the training part with that seed
 and scored on the validation part. Prints per model the macro F1 and accuracy as mean and
 standard deviation over the seeds, next to the SVM on the same data when it is available,
@@ -50,7 +50,7 @@ DEFAULT_SEEDS = (1, 2, 3, 4, 5)
 
 def prepare(data: Path, seed: int, minutes: float, sessions: int) -> Path:
     """Simulate and write the sessions of one seed and fill their feature cache (once)."""
-    from hara.evaluation.datasets import build_split
+    from hara.data.datasets import build_split
     from hara.sim import simulated_dataset
 
     folder = simulated_dataset(data / f"seed{seed}", minutes=minutes, sessions=sessions, seed=seed)
@@ -62,7 +62,7 @@ def run_job(out: str, data: str, seed: int, model_name: str, device: str, thread
             max_epochs: int | None, overrides: dict[str, Any], tag: str, data_seed: int | None) -> dict[str, Any]:
     """Train one model with one seed on one seed's data (``data_seed``, default the same
     seed) and score it on the validation part; an ensemble's members are scored alone too."""
-    from hara.evaluation.datasets import build_split
+    from hara.data.datasets import build_split
     from hara.evaluation.evaluate import evaluate
     from hara.models import create, load_model
     from hara.models.lstm import EnsembleNetwork

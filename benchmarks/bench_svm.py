@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hara.evaluation.datasets import build_split
+from hara.data.datasets import build_split
+from hara.data.metrics import frame_metrics
 from hara.evaluation.gridsearch import THESIS_C_EXPONENTS, THESIS_GAMMA_EXPONENTS, grid_search, powers_of_two
-from hara.evaluation.metrics import frame_metrics
 from hara.models.kernels import KernelExpansion, ovo_pair_weights, ovr_shape
 from hara.models.svm import DEFAULT_C, DEFAULT_GAMMA, make_svc, svc_class
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -17,12 +18,16 @@ def recording() -> Recording:
 
 @pytest.fixture(scope="session")
 def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two simulated sessions (see :func:`hara_testing.simulated_sessions`), made once per test run."""
-    return simulated_sessions(tmp_path_factory.getbasetemp())
+    """A copy of two simulated sessions (see :func:`hara_testing.simulated_sessions`), simulated once
+    for all test processes and runs; each process gets its own copy, so tests may write beside it."""
+    folder = tmp_path_factory.getbasetemp() / "sim"
+    if not folder.exists():
+        shutil.copytree(simulated_sessions(), folder)
+    return folder
 
 
 @pytest.fixture(scope="session")
 def sim_split(sim_dir: Path):  # noqa: ANN201
-    from hara.evaluation.datasets import build_split
+    from hara.data.datasets import build_split
 
     return build_split(sim_dir, cache_dir=sim_dir / ".hara-cache")

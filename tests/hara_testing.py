@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -49,12 +54,45 @@ def make_recording(frames: int = 240, *, seed: int = 0, rate_hz: float = 120.0) 
 SIM_MINUTES, SIM_SESSIONS, SIM_SEED = 3.0, 2, 3
 
 
-def simulated_sessions(base: Path) -> Path:
-    """The folder of the small simulated sessions under ``base``, simulated on first use."""
+#: Simulated data shared by the test processes (pytest-xdist workers) and kept for later runs.
+CACHE = Path(__file__).resolve().parents[1] / ".hara-cache" / "tests"
+
+
+def source_digest() -> str:
+    """A digest of hara's source: cached test data is made again whenever any of it changes."""
+    digest = hashlib.sha256()
+    for path in sorted((Path(__file__).resolve().parents[1] / "src" / "hara").rglob("*.py")):
+        digest.update(path.as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+@contextmanager
+def locked(path: Path) -> Iterator[None]:
+    """An exclusive lock on ``path`` (created), so that one process makes what the others then read."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def simulated_sessions(cache: Path = CACHE) -> Path:
+    """The folder of the small simulated sessions, simulated once for all test processes and runs.
+
+    It lives under ``cache`` in a folder named by the source digest; the first process to ask
+    simulates it while the others wait.
+    """
     from hara.sim import simulated_dataset
 
-    folder = base / f"hara-sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}"
-    return simulated_dataset(folder, minutes=SIM_MINUTES, sessions=SIM_SESSIONS, seed=SIM_SEED)
+    folder = cache / f"sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}-{source_digest()}"
+    with locked(cache / ".lock"):
+        for stale in cache.glob(f"sim-{SIM_MINUTES:g}min-{SIM_SESSIONS}x-seed{SIM_SEED}-*"):
+            if stale != folder:
+                shutil.rmtree(stale, ignore_errors=True)
+        return simulated_dataset(folder, minutes=SIM_MINUTES, sessions=SIM_SESSIONS, seed=SIM_SEED)
 
 
 def _unit_quaternions(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:

@@ -105,12 +105,40 @@ def test_missing_and_malformed_files(tmp_path):
         load_scene(tmp_path / "nope.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("objects: [unclosed")
-    with pytest.raises(HaraInputError, match="bad.yaml: not a valid YAML scene file"):
+    with pytest.raises(HaraInputError, match=r"bad.yaml, line 1: not valid YAML \(while parsing a flow sequence"):
         load_scene(bad)
     with pytest.raises(HaraInputError, match="'objects' must map rigid-body ids"):
         parse_scene({"objects": []}, source="s.yaml")
     with pytest.raises(HaraInputError, match="unknown key 'object' in the scene"):
         parse_scene({"object": {}}, source="s.yaml")
+
+
+def test_scene_file_errors_name_the_line(tmp_path):
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        "objects:\n"
+        "  3: {name: cup, size: [0.08, 0.08, 0.1]}\n"
+        "  4:\n"
+        "    name: bowl\n"
+        "    size: [0.2, 0.2]\n"
+    )
+    with pytest.raises(HaraInputError, match=r"The 'size' of object 'bowl' in line 5 of .*scene.yaml must be 3 positive"):
+        load_scene(path)
+    path.write_text("objects:\n  3: {name: cup, size: [0.08, 0.08, 0.1]}\n  4: {name: bowl, size: [0.2, 0.2, 0.1], wheels: 4}\n")
+    with pytest.raises(HaraInputError, match=r"scene.yaml, line 3: unknown key 'wheels' in object 'bowl'"):
+        load_scene(path)
+
+
+def test_a_scene_file_with_two_objects_under_one_id_is_refused(tmp_path):
+    path = tmp_path / "scene.yaml"
+    path.write_text(
+        "objects:\n"
+        "  3: {name: cup, size: [0.08, 0.08, 0.1]}\n"
+        "  4: {name: bowl, size: [0.2, 0.2, 0.06]}\n"
+        "  3: {name: mug, size: [0.08, 0.08, 0.1]}\n"
+    )
+    with pytest.raises(HaraInputError, match=r"scene.yaml, line 4: the key '3' is given twice, on lines 2 and 4\.$"):
+        load_scene(path)
 
 
 def test_headset_must_not_be_an_object():

@@ -6,7 +6,7 @@ the true labels. The layout, dataset by dataset, is in ``docs/file-format.md``
 ("Predictions file").
 
 Both parts are optional: a recognition run writes only :class:`Recognition`, an
-anticipation run writes :class:`Anticipation` (and usually the recognition it scored with).
+anticipation run writes :class:`AnticipationSeries` (and usually the recognition it scored with).
 The dataclasses validate themselves on construction, so a live pipeline that builds them
 in memory gets the same checks as a file reader.
 """
@@ -53,7 +53,11 @@ class Recognition:
     scores : ndarray, shape (P, L)
         Per-class scores, columns in vocabulary order; higher means more likely.
     label_ids : ndarray of int, shape (P,)
-        The predicted label of each time (usually the arg-max of ``scores``).
+        The predicted label of each time: the arg-max of ``scores``, or of ``posteriors``
+        when smoothed online, or the Viterbi path when smoothed offline.
+    posteriors : ndarray, shape (P, L), or None
+        The online smoother's belief in each label at each time (rows sum to 1), when
+        smoothed online; the confidence of the predicted label is its entry.
 
     Raises
     ------
@@ -64,6 +68,7 @@ class Recognition:
     times_s: NDArray[np.float64]
     scores: NDArray[np.float64]
     label_ids: NDArray[np.int64]
+    posteriors: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         times = np.asarray(self.times_s, dtype=np.float64)
@@ -84,6 +89,15 @@ class Recognition:
             raise HaraInputError("Recognition times_s must be finite and strictly increasing.")
         if not np.all(np.isfinite(scores)):
             raise HaraInputError("Recognition scores must be finite numbers (found NaN or infinity).")
+        if self.posteriors is not None:
+            posteriors = np.asarray(self.posteriors, dtype=np.float64)
+            if posteriors.shape != scores.shape:
+                raise HaraInputError(f"Recognition posteriors must have the scores' shape {scores.shape}. "
+                                     f"Got {posteriors.shape} instead.")
+            if posteriors.size and (not np.all(np.isfinite(posteriors)) or posteriors.min() < 0
+                                    or np.abs(posteriors.sum(axis=1) - 1.0).max() > 1e-6):
+                raise HaraInputError("Recognition posteriors must be probabilities whose rows sum to 1.")
+            object.__setattr__(self, "posteriors", posteriors)
         object.__setattr__(self, "times_s", times)
         object.__setattr__(self, "scores", scores)
         object.__setattr__(self, "label_ids", ids.astype(np.int64))
@@ -94,7 +108,15 @@ class Recognition:
     def window(self, start_s: float, end_s: float) -> Recognition:
         """The predictions with ``start_s <= t < end_s``."""
         keep = (self.times_s >= start_s) & (self.times_s < end_s)
-        return Recognition(self.times_s[keep], self.scores[keep], self.label_ids[keep])
+        return Recognition(self.times_s[keep], self.scores[keep], self.label_ids[keep],
+                           None if self.posteriors is None else self.posteriors[keep])
+
+    @property
+    def confidence(self) -> NDArray[np.float64] | None:
+        """The posterior of each predicted label, shape (P,); None without posteriors."""
+        if self.posteriors is None:
+            return None
+        return self.posteriors[np.arange(len(self)), self.label_ids]
 
     def label_ids_at(self, times_s: npt.ArrayLike) -> NDArray[np.int64]:
         """The latest prediction at or before each time; -1 before the first one.
@@ -111,7 +133,7 @@ class Recognition:
 
 
 @dataclass(frozen=True)
-class Anticipation:
+class AnticipationSeries:
     """Anticipated top-k futures: per anticipation time, k labelled, scored trajectories.
 
     Slot ``k = 0`` is the best. A slot with fewer candidates than k has label id
@@ -220,7 +242,7 @@ class Anticipation:
         """Trajectory positions, shape (A, K, S, 3), metres."""
         return self.trajectories[..., :3]
 
-    def window(self, start_s: float, end_s: float) -> Anticipation:
+    def window(self, start_s: float, end_s: float) -> AnticipationSeries:
         """The anticipations made at ``start_s <= t < end_s``."""
         keep = (self.times_s >= start_s) & (self.times_s < end_s)
         return dataclasses.replace(
@@ -268,7 +290,7 @@ class Predictions:
     model : str
         Which model made the predictions ("svm", "lstm-structural", ...).
     recognition : Recognition or None
-    anticipation : Anticipation or None
+    anticipation : AnticipationSeries or None
     object_names : tuple of str
         The scene's object names in axis order (what ``object_index`` refers to); empty
         when there is no anticipation.
@@ -290,7 +312,7 @@ class Predictions:
     vocabulary: LabelVocabulary
     model: str
     recognition: Recognition | None = None
-    anticipation: Anticipation | None = None
+    anticipation: AnticipationSeries | None = None
     object_names: tuple[str, ...] = ()
     joint_names: tuple[str, ...] = ()
     score_kind: str = "probability"
@@ -385,8 +407,12 @@ def write_predictions(path: str | Path, predictions: Predictions, *, force: bool
             rec = predictions.recognition
             group = root.create_group("recognition")
             group.create_dataset("times_s", data=rec.times_s, dtype=np.float64)
-            group.create_dataset("scores", data=rec.scores.astype(np.float32), **_chunked(rec.scores.shape, compress))
+            # float64: batch and live predictions are compared to 1e-9 (docs/live.md)
+            group.create_dataset("scores", data=rec.scores, dtype=np.float64, **_chunked(rec.scores.shape, compress))
             group.create_dataset("label_ids", data=rec.label_ids.astype(np.int32))
+            if rec.posteriors is not None:
+                group.create_dataset("posteriors", data=rec.posteriors, dtype=np.float64,
+                                     **_chunked(rec.posteriors.shape, compress))
         if predictions.anticipation is not None:
             antic = predictions.anticipation
             group = root.create_group("anticipation")
@@ -482,18 +508,20 @@ def _require(group: h5py.Group, names: tuple[str, ...], path: Path) -> dict[str,
 def _read_recognition(root: h5py.File, path: Path) -> Recognition | None:
     if "recognition" not in root:
         return None
-    data = _require(root["recognition"], _RECOGNITION_DATASETS, path)
-    return Recognition(data["times_s"], data["scores"].astype(np.float64), data["label_ids"])
+    group = root["recognition"]
+    data = _require(group, _RECOGNITION_DATASETS, path)
+    posteriors = group["posteriors"][()].astype(np.float64) if "posteriors" in group else None
+    return Recognition(data["times_s"], data["scores"].astype(np.float64), data["label_ids"], posteriors)
 
 
-def _read_anticipation(root: h5py.File, path: Path) -> tuple[Anticipation | None, tuple[str, ...], tuple[str, ...]]:
+def _read_anticipation(root: h5py.File, path: Path) -> tuple[AnticipationSeries | None, tuple[str, ...], tuple[str, ...]]:
     if "anticipation" not in root:
         return None, (), ()
     group = root["anticipation"]
     data = _require(group, _ANTICIPATION_DATASETS, path)
     object_names = tuple(str(n) for n in json.loads(_text(group.attrs.get("object_names", "[]"))))
     joint_names = tuple(str(n) for n in json.loads(_text(group.attrs.get("joint_names", "[]"))))
-    anticipation = Anticipation(
+    anticipation = AnticipationSeries(
         times_s=data["times_s"],
         step_times_s=data["step_times_s"],
         label_ids=data["label_ids"],

@@ -406,6 +406,43 @@ def read_recording(path: str | Path) -> Recording:
         raise HaraInputError(f"{path}: {exc}") from exc
 
 
+def is_recording_file(path: str | Path) -> bool:
+    """Whether ``path`` is an HDF5 file that says it is a hara recording (for finding sessions in a folder).
+
+    Reads only the signature and the root attributes; never raises.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            if handle.read(8) != _HDF5_SIGNATURE:
+                return False
+        with h5py.File(path, "r") as root:
+            return _text(root.attrs.get("format", "")) == FORMAT_NAME
+    except (OSError, RuntimeError, KeyError, ValueError):  # h5py raises all of these for damaged files
+        return False
+
+
+def read_recording_metadata(path: str | Path) -> dict[str, str]:
+    """The free metadata of a recording file (actor, take, ...) without reading its streams.
+
+    Raises
+    ------
+    HaraInputError
+        As :func:`read_recording` for a file that is not a readable recording, and when the
+        metadata is not a JSON object.
+    """
+    path = Path(path)
+    with _open(path) as root:
+        _check_layout(root, path)
+        try:
+            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
+        except (OSError, ValueError) as exc:
+            raise HaraInputError(f"{path}: the recording's metadata is damaged ({exc}).") from exc
+    if not isinstance(metadata, dict):
+        raise HaraInputError(f"{path}: the recording's metadata must be a JSON object. Got {type(metadata).__name__}.")
+    return {str(k): str(v) for k, v in metadata.items()}
+
+
 def _text(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 

@@ -26,6 +26,7 @@ import yaml
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
+from hara.yaml_file import at_line, line_of, parse_yaml, read_yaml
 
 #: The fixed object property vocabulary, in the order of an object's 0/1 property vector.
 PROPERTIES: tuple[str, ...] = (
@@ -271,7 +272,7 @@ class Scene:
 def default_scene() -> Scene:
     """The thesis scene (Table 3.1), shipped as ``hara/data/thesis_scene.yaml``."""
     text = resources.files("hara").joinpath("data/thesis_scene.yaml").read_text(encoding="utf-8")
-    return parse_scene(yaml.safe_load(text), source="thesis_scene.yaml")
+    return parse_scene(parse_yaml(text, source="thesis_scene.yaml"), source="thesis_scene.yaml")
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -280,26 +281,16 @@ def load_scene(path: str | Path) -> Scene:
     Raises
     ------
     HaraInputError
-        When the file is missing, is not YAML, or a value is not allowed.
+        When the file is missing, is not YAML (see :func:`hara.yaml_file.read_yaml`), or a
+        value is not allowed; the message names the file and line.
     """
     path = Path(path)
-    if not path.is_file():
-        raise HaraInputError(f"{path}: no such scene file.")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise HaraInputError(f"{path}: not a valid YAML scene file ({first_line}).") from exc
-    return parse_scene(data, source=str(path))
+    return parse_scene(read_yaml(path, what="scene file"), source=str(path))
 
 
 def scene_from_yaml(text: str, *, source: str = "<scene>") -> Scene:
     """Parse a scene from YAML text (as stored inside a recording file)."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise HaraInputError(f"{source}: the scene is not valid YAML.") from exc
-    return parse_scene(data, source=source)
+    return parse_scene(parse_yaml(text, source=source), source=source)
 
 
 def parse_scene(data: Any, *, source: str = "<scene>") -> Scene:
@@ -308,33 +299,42 @@ def parse_scene(data: Any, *, source: str = "<scene>") -> Scene:
     Raises
     ------
     HaraInputError
-        Naming ``source``, the object and the allowed values.
+        Naming ``source``, the line (for data from :mod:`hara.yaml_file`), the object and
+        the allowed values.
     """
     if not isinstance(data, Mapping):
-        raise HaraInputError(f"{source}: a scene file must be a mapping with the key 'objects'.")
+        raise HaraInputError(f"{at_line(source, data)}: a scene file must be a mapping with the key 'objects'.")
     _check_keys(data, _TOP_KEYS, f"{source}", "the scene")
     raw_objects = data.get("objects")
     if not isinstance(raw_objects, Mapping) or not raw_objects:
         raise HaraInputError(
-            f"{source}: 'objects' must map rigid-body ids to object descriptions, and list at least one."
+            f"{at_line(source, data, 'objects')}: 'objects' must map rigid-body ids to object descriptions, "
+            "and list at least one."
         )
+    keys = list(raw_objects)
     objects = []
     for key, entry in raw_objects.items():
-        objects.append(_parse_object(key, entry, source))
+        objects.append(_parse_object(key, entry, source, at_line(source, raw_objects, key)))
     names = [o.name for o in objects]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise HaraInputError(f"{source}: object names must be unique; {duplicates} appear more than once.")
-    for obj in objects:
+        second = next(key for i, key in enumerate(keys) if names[i] in names[:i])
+        raise HaraInputError(
+            f"{at_line(source, raw_objects, second)}: object names must be unique; {duplicates} appear more than once."
+        )
+    for key, obj in zip(keys, objects, strict=True):
         if obj.lid is not None and obj.lid.base not in names:
             raise HaraInputError(
-                f"{source}: the lid {obj.name!r} closes {obj.lid.base!r}, which is not an object of the scene."
+                f"{at_line(source, raw_objects[key], 'lid')}: the lid {obj.name!r} closes {obj.lid.base!r}, "
+                "which is not an object of the scene."
             )
     skeleton = _parse_skeleton(data.get("skeleton"), source)
     headset_id, eye_in_headset = _parse_gaze(data.get("gaze"), source)
     used_ids = {o.body_id for o in objects}
     if headset_id is not None and headset_id in used_ids:
-        raise HaraInputError(f"{source}: the gaze headset's rigid body {headset_id} is also an object.")
+        raise HaraInputError(
+            f"{at_line(source, data.get('gaze'), 'headset')}: the gaze headset's rigid body {headset_id} is also an object."
+        )
     name = data.get("name", Path(source).stem)
     return Scene(
         objects=tuple(objects),
@@ -346,11 +346,18 @@ def parse_scene(data: Any, *, source: str = "<scene>") -> Scene:
 
 
 def _check_keys(entry: Mapping[Any, Any], allowed: Sequence[str], source: str, what: str) -> None:
-    unknown = [str(k) for k in entry if k not in allowed]
+    unknown = [k for k in entry if k not in allowed]
     if unknown:
         raise HaraInputError(
-            f"{source}: unknown key {unknown[0]!r} in {what}; allowed keys are {', '.join(allowed)}."
+            f"{at_line(source, entry, unknown[0])}: unknown key {str(unknown[0])!r} in {what}; "
+            f"allowed keys are {', '.join(allowed)}."
         )
+
+
+def _object_in(name: str, source: str, entry: Any, key: str) -> str:
+    """"object 'cup' in line 12 of scene.yaml", the line of ``key`` (the object's when it is absent)."""
+    line = line_of(entry, key)
+    return f"object {name!r} in {source}" if line is None else f"object {name!r} in line {line} of {source}"
 
 
 def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
@@ -365,32 +372,38 @@ def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
     return numbers
 
 
-def _parse_object(key: Any, entry: Any, source: str) -> SceneObject:
+def _parse_object(key: Any, entry: Any, source: str, at: str) -> SceneObject:
+    """One object; ``at`` is ``source`` with the line of its key, for messages."""
     try:
         body_id = int(key)
     except (TypeError, ValueError):
-        raise HaraInputError(f"{source}: object key {key!r} must be an integer rigid-body id.") from None
+        raise HaraInputError(f"{at}: object key {key!r} must be an integer rigid-body id.") from None
     if not isinstance(entry, Mapping):
-        raise HaraInputError(f"{source}: the object with id {body_id} must be a mapping with name, size, ...")
+        raise HaraInputError(f"{at}: the object with id {body_id} must be a mapping with name, size, ...")
     name = entry.get("name")
     if not isinstance(name, str) or not name.strip():
-        raise HaraInputError(f"{source}: the object with id {body_id} needs a 'name' (a non-empty string).")
-    where = f"object {name!r} in {source}"
+        raise HaraInputError(f"{at}: the object with id {body_id} needs a 'name' (a non-empty string).")
     _check_keys(entry, _OBJECT_KEYS, source, f"object {name!r}")
     shape = entry.get("shape", "cube")
     if shape not in SHAPES:
-        raise HaraInputError(f"The 'shape' of {where} must be one of {', '.join(SHAPES)}. Got {shape!r} instead.")
+        raise HaraInputError(
+            f"The 'shape' of {_object_in(name, source, entry, 'shape')} must be one of {', '.join(SHAPES)}. "
+            f"Got {shape!r} instead."
+        )
     size = _numbers(entry.get("size"), 3)
     if size is None or min(size) <= 0:
         raise HaraInputError(
-            f"The 'size' of {where} must be 3 positive numbers in metres. Got {entry.get('size')!r} instead."
+            f"The 'size' of {_object_in(name, source, entry, 'size')} must be 3 positive numbers in metres. "
+            f"Got {entry.get('size')!r} instead."
         )
     color = _numbers(entry.get("color", [0.7, 0.7, 0.7, 1.0]), 4)
     if color is None or min(color) < 0 or max(color) > 1:
         raise HaraInputError(
-            f"The 'color' of {where} must be 4 numbers (RGBA) between 0 and 1. Got {entry.get('color')!r} instead."
+            f"The 'color' of {_object_in(name, source, entry, 'color')} must be 4 numbers (RGBA) between 0 and 1. "
+            f"Got {entry.get('color')!r} instead."
         )
     raw_props = entry.get("properties", [])
+    where = _object_in(name, source, entry, "properties")
     if isinstance(raw_props, str) or not isinstance(raw_props, Sequence):
         raise HaraInputError(f"The 'properties' of {where} must be a list. Got {raw_props!r} instead.")
     for prop in raw_props:
@@ -399,9 +412,9 @@ def _parse_object(key: Any, entry: Any, source: str) -> SceneObject:
                 f"Unknown property {prop!r} of {where}; allowed properties are {', '.join(PROPERTIES)}."
             )
     properties = tuple(p for p in PROPERTIES if p in raw_props)
-    lid = _parse_lid(entry.get("lid"), where, size)
+    lid = _parse_lid(entry.get("lid"), name, source, size)
     if lid is not None and "openable" not in properties:
-        raise HaraInputError(f"The 'lid' of {where} needs the property 'openable'.")
+        raise HaraInputError(f"The 'lid' of {_object_in(name, source, entry, 'lid')} needs the property 'openable'.")
     return SceneObject(
         body_id=body_id,
         name=name,
@@ -414,21 +427,25 @@ def _parse_object(key: Any, entry: Any, source: str) -> SceneObject:
     )
 
 
-def _parse_lid(raw: Any, where: str, size: tuple[float, ...]) -> Lid | None:
+def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid | None:
     if raw is None:
         return None
     if not isinstance(raw, Mapping) or not isinstance(raw.get("base"), str):
-        raise HaraInputError(f"The 'lid' of {where} must be a mapping with 'base' (the object it closes).")
-    _check_keys(raw, ("base", "hinge_axis", "hinge_point"), where, "the lid")
+        raise HaraInputError(
+            f"The 'lid' of {_object_in(name, source, raw, 'base')} must be a mapping with 'base' (the object it closes)."
+        )
+    _check_keys(raw, ("base", "hinge_axis", "hinge_point"), source, f"the lid of object {name!r}")
     axis = _numbers(raw.get("hinge_axis", [1.0, 0.0, 0.0]), 3)
     if axis is None or np.linalg.norm(axis) < 1e-9:
         raise HaraInputError(
-            f"The 'hinge_axis' of {where} must be 3 numbers, not all zero. Got {raw.get('hinge_axis')!r} instead."
+            f"The 'hinge_axis' of {_object_in(name, source, raw, 'hinge_axis')} must be 3 numbers, not all zero. "
+            f"Got {raw.get('hinge_axis')!r} instead."
         )
     point = _numbers(raw.get("hinge_point", [0.0, -size[1] / 2, 0.0]), 3)
     if point is None:
         raise HaraInputError(
-            f"The 'hinge_point' of {where} must be 3 numbers in metres. Got {raw.get('hinge_point')!r} instead."
+            f"The 'hinge_point' of {_object_in(name, source, raw, 'hinge_point')} must be 3 numbers in metres. "
+            f"Got {raw.get('hinge_point')!r} instead."
         )
     unit = np.asarray(axis) / np.linalg.norm(axis)
     return Lid(
@@ -442,32 +459,40 @@ def _parse_skeleton(raw: Any, source: str) -> Skeleton:
     if raw is None:
         return Skeleton()
     if not isinstance(raw, Mapping):
-        raise HaraInputError(f"{source}: 'skeleton' must be a mapping with 'joints'.")
+        raise HaraInputError(f"{at_line(source, raw)}: 'skeleton' must be a mapping with 'joints'.")
     _check_keys(raw, _SKELETON_KEYS, source, "'skeleton'")
     joints = raw.get("joints", list(MOTIVE_UPPER_BODY_JOINTS))
+    at_joints = at_line(source, raw, "joints")
     if isinstance(joints, str) or not isinstance(joints, Sequence) or not all(isinstance(j, str) for j in joints):
-        raise HaraInputError(f"{source}: 'skeleton.joints' must be a list of joint names. Got {joints!r} instead.")
+        raise HaraInputError(f"{at_joints}: 'skeleton.joints' must be a list of joint names. Got {joints!r} instead.")
     if len(set(joints)) != len(joints):
-        raise HaraInputError(f"{source}: 'skeleton.joints' lists a joint twice.")
+        raise HaraInputError(f"{at_joints}: 'skeleton.joints' lists a joint twice.")
     roles: dict[str, str | None] = {}
     for role, default in (("head", "Head"), ("left_hand", "LHand"), ("right_hand", "RHand")):
         value = raw.get(role, default if default in joints else None)
         if value is not None and value not in joints:
             raise HaraInputError(
-                f"{source}: 'skeleton.{role}' is {value!r}, which is not one of the joints {list(joints)}."
+                f"{at_line(source, raw, role)}: 'skeleton.{role}' is {value!r}, "
+                f"which is not one of the joints {list(joints)}."
             )
         roles[role] = value
     rigid_bodies = raw.get("rigid_bodies", {}) or {}
     if not isinstance(rigid_bodies, Mapping):
-        raise HaraInputError(f"{source}: 'skeleton.rigid_bodies' must map joint names to rigid-body ids.")
+        raise HaraInputError(
+            f"{at_line(source, raw, 'rigid_bodies')}: 'skeleton.rigid_bodies' must map joint names to rigid-body ids."
+        )
     parsed_bodies: dict[str, int] = {}
     for joint, body in rigid_bodies.items():
         if joint not in joints:
             raise HaraInputError(
-                f"{source}: 'skeleton.rigid_bodies' names {joint!r}, which is not one of the joints {list(joints)}."
+                f"{at_line(source, rigid_bodies, joint)}: 'skeleton.rigid_bodies' names {joint!r}, "
+                f"which is not one of the joints {list(joints)}."
             )
         if isinstance(body, bool) or not isinstance(body, int):
-            raise HaraInputError(f"{source}: the rigid body for joint {joint!r} must be an integer id. Got {body!r}.")
+            raise HaraInputError(
+                f"{at_line(source, rigid_bodies, joint)}: the rigid body for joint {joint!r} must be an integer id. "
+                f"Got {body!r}."
+            )
         parsed_bodies[str(joint)] = body
     return Skeleton(
         joints=tuple(joints),
@@ -483,15 +508,19 @@ def _parse_gaze(raw: Any, source: str) -> tuple[int | None, tuple[float, ...]]:
     if raw is None:
         return None, identity
     if not isinstance(raw, Mapping):
-        raise HaraInputError(f"{source}: 'gaze' must be a mapping with 'headset' (a rigid-body id).")
+        raise HaraInputError(f"{at_line(source, raw)}: 'gaze' must be a mapping with 'headset' (a rigid-body id).")
     _check_keys(raw, _GAZE_KEYS, source, "'gaze'")
     headset = raw.get("headset")
     if headset is not None and (isinstance(headset, bool) or not isinstance(headset, int)):
-        raise HaraInputError(f"{source}: 'gaze.headset' must be an integer rigid-body id. Got {headset!r} instead.")
+        raise HaraInputError(
+            f"{at_line(source, raw, 'headset')}: 'gaze.headset' must be an integer rigid-body id. "
+            f"Got {headset!r} instead."
+        )
     pose = _numbers(raw.get("eye_in_headset", list(identity)), 7)
     if pose is None or np.linalg.norm(pose[3:]) < 1e-9:
         raise HaraInputError(
-            f"{source}: 'gaze.eye_in_headset' must be a pose of 7 numbers (x y z qx qy qz qw). "
+            f"{at_line(source, raw, 'eye_in_headset')}: 'gaze.eye_in_headset' must be a pose of 7 numbers "
+            "(x y z qx qy qz qw). "
             f"Got {raw.get('eye_in_headset')!r} instead."
         )
     quat = np.asarray(pose[3:]) / np.linalg.norm(pose[3:])

@@ -1,11 +1,16 @@
-"""Temporal smoothing of per-frame scores: an HMM over the labels, decoded with Viterbi.
+"""Temporal smoothing of per-frame scores: an HMM over the labels, decoded offline or online.
 
 A recognizer scores every sample on its own; activities last seconds, so a label rarely
 changes between two samples 100 ms apart. The smoother treats the labels as a Markov
 chain whose transition probabilities are counted from the training labels (consecutive
-samples of one session, with add-one smoothing), turns each sample's scores into
-per-label log-likelihoods (log probabilities, or a log-softmax of decision values) and
-finds the most likely label sequence of each stretch with the Viterbi algorithm.
+samples of one session, with add-one smoothing) and turns each sample's scores into
+per-label log-likelihoods (log probabilities, or a log-softmax of decision values).
+
+Offline (evaluation, batch predictions), :meth:`HmmSmoother.smooth` finds the most likely
+label sequence of a stretch with the Viterbi algorithm. Online (a live stream, where only
+the past is known), :class:`OnlineSmoother` runs the same HMM's forward filter one step per
+new sample: its posteriors are :meth:`HmmSmoother.filter`'s, step for step, and its label
+is their arg-max.
 """
 
 from __future__ import annotations
@@ -81,6 +86,48 @@ def viterbi(log_emission: npt.ArrayLike, log_transition: npt.ArrayLike, log_init
     return path
 
 
+def _log_normalized(log_values: FloatArray) -> FloatArray:
+    peak = float(np.max(log_values))
+    if not np.isfinite(peak):
+        return np.full_like(log_values, -np.log(log_values.size))  # nothing is possible: forget
+    return log_values - (peak + np.log(np.sum(np.exp(log_values - peak))))
+
+
+def forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log_transition: FloatArray,
+                 log_initial: FloatArray) -> FloatArray:
+    """One step of the forward filter: the log posterior (L,) over labels after one more sample.
+
+    Parameters
+    ----------
+    log_posterior : ndarray, shape (L,), or None
+        The previous step's log posterior; None at the first sample (the start probabilities apply).
+    log_emission : ndarray, shape (L,)
+    log_transition : ndarray, shape (L, L)
+        ``[from, to]``.
+    log_initial : ndarray, shape (L,)
+    """
+    if log_posterior is None:
+        prior = log_initial
+    else:
+        joint = log_posterior[:, None] + log_transition  # [from, to]
+        peak = joint.max(axis=0)
+        prior = peak + np.log(np.exp(joint - peak).sum(axis=0))
+    return _log_normalized(prior + log_emission)
+
+
+def forward(log_emission: npt.ArrayLike, log_transition: npt.ArrayLike, log_initial: npt.ArrayLike) -> FloatArray:
+    """The filtered posteriors ``p(label_t | scores_1..t)`` of every step, shape (T, L), rows summing to 1."""
+    emission = np.asarray(log_emission, dtype=np.float64)
+    transition = np.asarray(log_transition, dtype=np.float64)
+    initial = np.asarray(log_initial, dtype=np.float64)
+    out = np.empty_like(emission)
+    log_posterior: FloatArray | None = None
+    for t in range(emission.shape[0]):
+        log_posterior = forward_step(log_posterior, emission[t], transition, initial)
+        out[t] = np.exp(log_posterior)
+    return out
+
+
 @dataclass(frozen=True)
 class HmmSmoother:
     """Label transitions and start probabilities for :meth:`smooth`.
@@ -118,6 +165,15 @@ class HmmSmoother:
         return viterbi(log_emissions(scores, score_kind=score_kind, temperature=self.temperature),
                        self.log_transition, self.log_initial)
 
+    def filter(self, scores: npt.ArrayLike, *, score_kind: str) -> FloatArray:
+        """The forward filter's posteriors over one stretch, shape (S, L): what :class:`OnlineSmoother` gives."""
+        return forward(log_emissions(scores, score_kind=score_kind, temperature=self.temperature),
+                       self.log_transition, self.log_initial)
+
+    def online(self, *, score_kind: str) -> OnlineSmoother:
+        """A fresh online smoother with this HMM."""
+        return OnlineSmoother(self, score_kind=score_kind)
+
     def smooth_runs(self, scores: npt.ArrayLike, runs: Sequence[IntArray], *, score_kind: str) -> IntArray:
         """Smoothed labels of all samples, each stretch (an index array into ``scores``) decoded on its own."""
         values = np.asarray(scores, dtype=np.float64)
@@ -125,3 +181,57 @@ class HmmSmoother:
         for run in runs:
             out[run] = self.smooth(values[run], score_kind=score_kind)
         return out
+
+
+class OnlineSmoother:
+    """The HMM's forward filter, one step per new sample (a live stream's smoothing).
+
+    Parameters
+    ----------
+    hmm : HmmSmoother
+        The transitions (counted from training labels) and start probabilities.
+    score_kind : {"probability", "decision"}
+        What the scores fed to :meth:`step` are.
+
+    Raises
+    ------
+    HaraInputError
+        For an unknown score kind.
+    """
+
+    def __init__(self, hmm: HmmSmoother, *, score_kind: str) -> None:
+        log_emissions(np.zeros((0, hmm.log_initial.size)), score_kind=score_kind, temperature=hmm.temperature)
+        self.hmm = hmm
+        self.score_kind = score_kind
+        self._log_posterior: FloatArray | None = None
+
+    def reset(self) -> None:
+        """Forget the past: the next step starts from the start probabilities."""
+        self._log_posterior = None
+
+    @property
+    def posterior(self) -> FloatArray | None:
+        """The newest posterior (L,), or None before the first step."""
+        return None if self._log_posterior is None else np.exp(self._log_posterior)
+
+    def step(self, scores: npt.ArrayLike) -> FloatArray:
+        """Take one sample's scores (L,); the posterior over labels after it, shape (L,).
+
+        Raises
+        ------
+        HaraInputError
+            When the scores do not have one value per label.
+        """
+        row = np.asarray(scores, dtype=np.float64)
+        labels = self.hmm.log_initial.size
+        if row.shape != (labels,):
+            raise HaraInputError(f"The smoother needs {labels} scores per sample. Got shape {row.shape} instead.")
+        emission = log_emissions(row[None], score_kind=self.score_kind, temperature=self.hmm.temperature)[0]
+        self._log_posterior = forward_step(self._log_posterior, emission, self.hmm.log_transition,
+                                           self.hmm.log_initial)
+        return np.exp(self._log_posterior)
+
+    def update(self, scores: npt.ArrayLike) -> FloatArray:
+        """Several samples' scores (S, L) in time order; their posteriors, shape (S, L)."""
+        rows = np.asarray(scores, dtype=np.float64)
+        return np.array([self.step(row) for row in rows]).reshape(rows.shape[0], self.hmm.log_initial.size)

@@ -10,10 +10,10 @@ from hara.anticipation import Anticipator, input_offsets, rollout_recording, sce
 from hara.anticipation.rollout import BLOCK_S, future_times
 from hara.anticipation.samplers import sample_trajectories
 from hara.anticipation.trajectories import MOVES
+from hara.data.inputs import SEQUENCE, SVM684
 from hara.errors import HaraInputError
 from hara.features.frames import frame_indices_at
 from hara.models import create
-from hara.models.inputs import concat_inputs, inputs_from_recording
 from hara.recording import align_gaze
 from hara.recording_file import read_recording
 
@@ -97,8 +97,8 @@ def test_batch_scoring_agrees_with_one_trajectory_at_a_time(svm, session, label)
                                anticipator.score_one_by_one(session, state, trajectories), rtol=1e-6, atol=1e-9)
     # The LSTMs' raw sequences, too.
     rolled, times = rollout_recording(session, state, trajectories, 1.0)
-    batch = inputs_from_recording("sequence", rolled, times)
-    single = concat_inputs([inputs_from_recording("sequence", *rollout_recording(session, state,
+    batch = SEQUENCE.compute(rolled, times)
+    single = SEQUENCE.concat([SEQUENCE.compute(*rollout_recording(session, state,
                                                                                  trajectories.take([k]), 1.0))
                             for k in range(len(trajectories))])
     for field in ("objects", "objects_valid", "joints", "joints_valid", "gaze", "gaze_valid"):
@@ -148,7 +148,7 @@ def test_a_direct_prior_weighs_each_trajectory_by_its_label_s_belief(svm, sim_sp
     t = _busy_time(session, "placing")
     state, trajectories = plain.sample(session, t, np.random.default_rng(3))
     own = plain.score(session, state, trajectories)
-    belief = prior.scores(inputs_from_recording(prior.input_kind, session, [t]))[0]
+    belief = prior.scores(prior.input_kind.compute(session, [t]))[0]
     ids = plain.label_ids(trajectories)
     expected = np.log(own) + np.log(belief[ids]) - np.log(frequencies[ids] / frequencies.sum())
     np.testing.assert_allclose(weighed.score(session, state, trajectories), expected, rtol=1e-9)
@@ -163,7 +163,7 @@ def test_current_inputs_equal_those_of_the_whole_recording(svm, sim_split, sessi
     times = sim_split.validation.times_s[sim_split.validation.session_ids == sim_split.validation.session_ids[0]]
     for t in times[::37]:
         np.testing.assert_array_equal(current_inputs(svm, session, float(t)).values,
-                                      inputs_from_recording("svm684", session, [float(t)]).values)
+                                      SVM684.compute(session, [float(t)]).values)
 
 
 def test_a_prior_of_other_labels_or_malformed_frequencies_is_refused(sim_split):

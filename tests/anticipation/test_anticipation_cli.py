@@ -21,6 +21,7 @@ def models(sim_dir, tmp_path_factory):
     return svm, hgb
 
 
+@pytest.mark.slow
 def test_anticipate_prints_the_table_and_writes_json_report_and_predictions(models, sim_dir, capsys, tmp_path):
     svm, hgb = models
     code, out, err = run_cli(capsys, "anticipate", "--model", svm, "--model", hgb, "--data", sim_dir,

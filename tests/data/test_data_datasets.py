@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hara.errors import HaraInputError
-from hara.evaluation.datasets import (
+from hara.data.datasets import (
     Dataset,
     SessionInfo,
     build_split,
@@ -18,6 +17,7 @@ from hara.evaluation.datasets import (
     split_dataset,
     trimmed_range,
 )
+from hara.errors import HaraInputError
 from hara.features import sequence_inputs, svm_features
 from hara.features.store import session_features
 from hara.labels import LabelVocabulary
@@ -58,7 +58,7 @@ def test_time_split_is_first_80_percent_of_each_session(full):
         assert train_times.max() < val_times.min()
         assert train_times.size / (train_times.size + val_times.size) == pytest.approx(0.8, abs=1e-3)
     np.testing.assert_array_equal(split.train.inputs("svm684").values,
-                                  full.svm684[np.isin(np.arange(len(full)), _rows_of(full, split.train))])
+                                  full.inputs("svm684").values[np.isin(np.arange(len(full)), _rows_of(full, split.train))])
 
 
 def _rows_of(full, part):
@@ -106,7 +106,7 @@ def test_inputs_of_every_kind_follow_the_samples(full):
     assert no_gaze.values.shape == (3, 432)
     # A subset of a subset keeps the sequences it already computed.
     again = part.subset([2])
-    assert "sequence" in again._inputs
+    assert "sequence" in again.computed
     np.testing.assert_array_equal(again.inputs("sequence").objects[0], sequences.objects[2])
     with pytest.raises(HaraInputError, match="Unknown input kind 'pixels'"):
         part.inputs("pixels")

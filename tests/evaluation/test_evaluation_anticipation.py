@@ -9,6 +9,7 @@ from hara.anticipation import Anticipator
 from hara.anticipation.datadriven import MotionLibrary
 from hara.anticipation.state import scene_state
 from hara.anticipation.trajectories import MOVES
+from hara.data.datasets import Dataset, SessionInfo
 from hara.errors import HaraInputError
 from hara.evaluation.anticipation import (
     AnticipationEvaluation,
@@ -20,7 +21,6 @@ from hara.evaluation.anticipation import (
     evaluate_sampled,
     future_label_rows,
 )
-from hara.evaluation.datasets import Dataset, SessionInfo
 from hara.features.frames import frame_indices_at
 from hara.labels import LabelVocabulary
 from hara.models import create

@@ -113,6 +113,7 @@ def test_gridsearch_and_learning_curve_commands(sim_dir, capsys, tmp_path):
     assert (tmp_path / "curve" / "learning_curve.png").exists()
 
 
+@pytest.mark.slow
 def test_demo_writes_results_and_report(capsys, tmp_path):
     out_dir = tmp_path / "demo"
     code, out, err = run_cli(capsys, "demo", "--out", out_dir, "--minutes", 2, "--sessions", 2, "--models", "svm,svm_nogaze")

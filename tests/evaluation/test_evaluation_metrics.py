@@ -7,17 +7,9 @@ import pytest
 from sklearn.metrics import confusion_matrix as sk_confusion
 from sklearn.metrics import f1_score, precision_recall_fscore_support
 
+from hara.data.metrics import confusion_matrix, frame_metrics, row_normalized
 from hara.errors import HaraInputError
-from hara.evaluation.metrics import (
-    confusion_matrix,
-    edit_score,
-    frame_metrics,
-    levenshtein,
-    overlap_counts,
-    row_normalized,
-    segment_metrics,
-    segments_of,
-)
+from hara.evaluation.metrics import edit_score, levenshtein, overlap_counts, segment_metrics, segments_of
 
 # ---- the reference: MS-TCN's eval.py (Farha and Gall 2019), loops kept as written ----
 

@@ -63,10 +63,10 @@ def test_writes_both_vectors_masks_labels_and_columns(tmp_path, capsys, sessions
     first = read_feature_file(out)[0]
     assert first.source == str(sessions[0]) and first.labeled
     assert_array_equal(first.times_s, times)
-    assert_array_equal(first.valid, expected.valid)
-    assert_allclose(first.values, expected.values, rtol=1e-6, atol=1e-6)
+    assert_array_equal(first.features.valid, expected.valid)
+    assert_allclose(first.features.values, expected.values, rtol=1e-6, atol=1e-6)
     assert_array_equal(first.label_ids, recording.labels.label_ids_at(times))
-    no_gaze = first.svm(gaze=False)
+    no_gaze = first.features.without_gaze()
     assert no_gaze.values.shape == (25, 432)
     assert_allclose(no_gaze.values, svm_features(recording, times, gaze=False).values, rtol=1e-6, atol=1e-6)
 
@@ -102,7 +102,7 @@ def test_a_damaged_cache_entry_is_rebuilt(tmp_path, sessions):
     entry.write_bytes(b"not a zip file")
     again, hit = session_features(sessions[0], cache_dir=cache)
     assert not hit
-    assert_array_equal(again.values, first.values)
+    assert_array_equal(again.features.values, first.features.values)
     assert session_features(sessions[0], cache_dir=cache)[1]
 
 

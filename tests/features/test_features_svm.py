@@ -10,12 +10,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
+from hara.data.inputs import SVM684, input_window
 from hara.errors import HaraInputError
 from hara.features import (
     FEATURE_VERSION,
-    LIVE_WINDOW_S,
     FeatureSchema,
-    live_svm_features,
     svm_features,
     svm_schema,
 )
@@ -81,8 +80,8 @@ def test_the_432_vector_is_the_684_vector_without_gaze_columns(layout):
 def test_live_window_gives_the_whole_recordings_row(layout):
     recording = random_recording(layout)
     newest = float(recording.times_s[-1])
-    window = recording.window(newest - LIVE_WINDOW_S - 0.05, newest + 1.0)
-    live = live_svm_features(window)
+    window = input_window(recording, newest, SVM684.reach_s)
+    live = svm_features(window, [newest])
     whole = svm_features(recording, [newest])
     assert live.values.shape == (1, 684)
     assert_array_equal(live.valid, whole.valid)
@@ -147,8 +146,6 @@ def test_bad_sample_times_and_empty_windows_are_refused(recording):
         svm_features(recording, [[0.0, 1.0]])
     with pytest.raises(HaraInputError, match="Sample times must be a 1-D array of finite seconds"):
         svm_features(recording, [0.0, np.nan])
-    with pytest.raises(HaraInputError, match="needs at least one frame"):
-        live_svm_features(recording.window(100.0, 101.0))
     assert svm_features(recording, []).values.shape == (0, 684)
 
 

@@ -76,6 +76,9 @@ def test_body_mapping_and_scene_refusals(tmp_path):
     (tmp_path / "map.yaml").write_text("cup: cup\n")
     with pytest.raises(HaraInputError, match=r"map.yaml, line 1: a mapping file needs a 'bodies' mapping"):
         load_body_mapping(tmp_path / "map.yaml")
+    (tmp_path / "map.yaml").write_text("bodies:\n  Cup: cup\n  Wand: null\n  Cup: {joint: RHand}\n")
+    with pytest.raises(HaraInputError, match=r"map.yaml, line 4: the key 'Cup' is given twice, on lines 2 and 4\.$"):
+        load_body_mapping(tmp_path / "map.yaml")
     path = _take(tmp_path)
     with pytest.raises(HaraInputError, match=r"<mapping>: 'Elbow' is not a joint of the scene"):
         import_motive_csv(path, scene=SCENE, mapping=mapping_from_dict({"cup": {"joint": "Elbow"}}))
@@ -213,6 +216,10 @@ def test_bag_map_refusals(tmp_path):
         load_bag_map(bag_map("topics:\n  /a: {object: cup, position: [a, b]}\n"))
     with pytest.raises(HaraInputError, match=r"map.yaml, line 3: not valid YAML"):
         load_bag_map(bag_map("topics:\n  - [unclosed\n"))
+    with pytest.raises(HaraInputError, match=r"map.yaml, line 3: the key '/a' is given twice, on lines 2 and 3\.$"):
+        load_bag_map(bag_map("topics:\n  /a: cup\n  /a: bowl\n"))
+    with pytest.raises(HaraInputError, match=r"map.yaml, line 3: the key 'bowl_link' is given twice, on lines 2 and 3"):
+        load_bag_map(bag_map("topics:\n  /tf: {frames: {bowl_link: bowl,\n                  bowl_link: cup}}\n"))
     rec = make_recording(24)
     bag = write_ros2_bag(rec, tmp_path / "s.mcap")
     with pytest.raises(HaraInputError, match=r"map.yaml, line 2: no transform world -> elbow on '/tf'"):

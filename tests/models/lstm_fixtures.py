@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 
+from hara.data.inputs import SEQUENCE, InputKind, input_kind
 from hara.features.sequences import SequenceInputs, sequence_inputs
 from hara.labels import LabelVocabulary
 from hara.recording import Recording
@@ -30,8 +31,8 @@ class ArrayData:
         self.label_ids = np.asarray(label_ids, dtype=np.int64)
         self.vocabulary = vocabulary
 
-    def inputs(self, kind: str) -> SequenceInputs:
-        assert kind == "sequence"
+    def inputs(self, kind: InputKind | str) -> SequenceInputs:
+        assert input_kind(kind) is SEQUENCE
         return self._inputs
 
     def __len__(self) -> int:

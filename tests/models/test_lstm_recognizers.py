@@ -16,7 +16,6 @@ from numpy.testing import assert_allclose, assert_array_equal  # noqa: E402
 from hara.errors import HaraInputError  # noqa: E402
 from hara.labels import LabelVocabulary  # noqa: E402
 from hara.models import available, create, load_model  # noqa: E402
-from hara.models.inputs import take_inputs  # noqa: E402
 from hara.models.lstm import LstmRecognizer  # noqa: E402
 from hara.models.lstm_structural import StructuralLstmRecognizer  # noqa: E402
 from hara.models.torch_training import IMPROVED_CONFIG  # noqa: E402
@@ -40,7 +39,7 @@ def fitted(data):
 
 def test_registered_by_name_with_both_configurations():
     assert set(NAMES) <= set(available())
-    assert create("lstm").input_kind == "sequence" == create("lstm_structural").input_kind
+    assert create("lstm").input_kind.name == "sequence" == create("lstm_structural").input_kind.name
     assert create("lstm")._resolved_config().name == "thesis"
     assert create("lstm", config="improved")._resolved_config().name == "improved"
     assert create("lstm_structural_improved")._resolved_config().name == "improved"
@@ -85,7 +84,7 @@ def test_output_follows_the_vocabulary_not_eight_classes(data):
 
 def test_same_seed_same_model(data):
     inputs = data.inputs("sequence")
-    small = ArrayData(take_inputs(inputs, np.arange(200)), data.label_ids[:200], data.vocabulary)
+    small = ArrayData(inputs.take(np.arange(200)), data.label_ids[:200], data.vocabulary)
     first = create("lstm_structural_improved", seed=5, **ONE).fit(small)
     second = create("lstm_structural_improved", seed=5, **ONE).fit(small)
     assert_array_equal(first.scores(small), second.scores(small))
@@ -95,8 +94,8 @@ def test_same_seed_same_model(data):
 
 def test_stop_on_validation_uses_the_given_data(data):
     inputs = data.inputs("sequence")
-    train = ArrayData(take_inputs(inputs, np.arange(400)), data.label_ids[:400], data.vocabulary)
-    val = ArrayData(take_inputs(inputs, np.arange(400, 500)), data.label_ids[400:], data.vocabulary)
+    train = ArrayData(inputs.take(np.arange(400)), data.label_ids[:400], data.vocabulary)
+    val = ArrayData(inputs.take(np.arange(400, 500)), data.label_ids[400:], data.vocabulary)
     model = create("lstm", seed=0, stop_on="validation", **FAST).fit(train, validation=val)
     assert model.training_["n_fit"] == 400 and model.training_["n_early_stopping"] == 100
     with pytest.raises(HaraInputError, match="stop_on='validation' needs validation data"):
@@ -170,7 +169,7 @@ def test_history_survives_a_replaced_training_dict(fitted, data, tmp_path):
 
 def test_trains_on_a_dataset_of_session_files(sim_dir):
     """End to end through the recognition datasets: hara train's path for an LSTM."""
-    from hara.evaluation.datasets import build_split
+    from hara.data.datasets import build_split
 
     split = build_split(sim_dir)
     model = create("lstm_structural_improved", seed=0, **ONE).fit(split.train, validation=split.validation)
@@ -183,7 +182,7 @@ def test_an_ensemble_averages_its_members(data, tmp_path):
     from hara.models.lstm import EnsembleNetwork
 
     inputs = data.inputs("sequence")
-    small = ArrayData(take_inputs(inputs, np.arange(300)), data.label_ids[:300], data.vocabulary)
+    small = ArrayData(inputs.take(np.arange(300)), data.label_ids[:300], data.vocabulary)
     config = {**IMPROVED_CONFIG.to_dict(), "members": 2}
     calls = []
     png = tmp_path / "curves.png"
@@ -225,7 +224,7 @@ def test_a_model_file_with_a_bad_member_count_is_refused(data, tmp_path):
     from hara.models.container import read_model_file, write_model_file
 
     inputs = data.inputs("sequence")
-    small = ArrayData(take_inputs(inputs, np.arange(200)), data.label_ids[:200], data.vocabulary)
+    small = ArrayData(inputs.take(np.arange(200)), data.label_ids[:200], data.vocabulary)
     path = tmp_path / "model.hara-model"
     create("lstm", seed=0, **ONE).fit(small).save(path)
     contents = read_model_file(path)

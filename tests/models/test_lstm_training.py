@@ -11,7 +11,6 @@ from numpy.testing import assert_allclose, assert_array_equal  # noqa: E402
 
 from hara.errors import HaraInputError  # noqa: E402
 from hara.models.lstm import StackedLstmClassifier  # noqa: E402
-from hara.models.lstm_sanity import least_squares_classes, sanity_trajectories  # noqa: E402
 from hara.models.torch_training import (  # noqa: E402
     IMPROVED_CONFIG,
     THESIS_CONFIG,
@@ -27,6 +26,7 @@ from hara.models.torch_training import (  # noqa: E402
     seeded,
     state_to_bytes,
 )
+from hara.sim.sanity import least_squares_classes, sanity_trajectories  # noqa: E402
 
 
 def test_thesis_configuration_is_the_thesis():

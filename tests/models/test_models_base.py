@@ -9,11 +9,12 @@ import zipfile
 import numpy as np
 import pytest
 
+from hara.data.datasets import Dataset, SessionInfo
+from hara.data.inputs import SVM684
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset, SessionInfo
-from hara.features import FEATURE_VERSION, svm_schema
+from hara.features import FEATURE_VERSION, SvmFeatures, svm_schema
 from hara.labels import LabelVocabulary
-from hara.models import ModelState, Recognizer, SvmInputs, available, create, load_model, register
+from hara.models import ModelState, Recognizer, available, create, load_model, register
 from hara.models.base import model_class, predict_from_scores
 from hara.models.container import read_model_file, write_model_file
 
@@ -22,7 +23,7 @@ from hara.models.container import read_model_file, write_model_file
 class CentroidRecognizer(Recognizer):
     """Nearest class mean on the 684 vector: the smallest recognizer there is."""
 
-    input_kind = "svm684"
+    input_kind = SVM684
     score_kind = "decision"
 
     def __init__(self, *, shrink: float = 0.0) -> None:
@@ -53,7 +54,7 @@ def _dataset(labels, *, vocabulary=None, seed=0):
     values = rng.normal(size=(labels.size, 684)).astype(np.float32) + labels[:, None]
     return Dataset(vocabulary=vocabulary or LabelVocabulary(), sessions=(SessionInfo("s"),),
                    session_ids=np.zeros(labels.size, dtype=np.int64), times_s=np.arange(labels.size) / 10.0,
-                   label_ids=labels, svm684=values)
+                   label_ids=labels, computed={"svm684": SvmFeatures.from_values(values)})
 
 
 def test_registry_lists_the_models_and_refuses_unknown_names():
@@ -64,7 +65,7 @@ def test_registry_lists_the_models_and_refuses_unknown_names():
         create("svn")
     with pytest.raises(HaraInputError, match="The model 'svm' has no parameter 'c'; its parameters are C, gamma"):
         create("svm", c=1.0)
-    assert model_class("svm_nogaze").input_kind == "svm432"
+    assert model_class("svm_nogaze").input_kind.name == "svm432"
 
 
 def test_register_refuses_a_taken_name_and_bad_kinds():
@@ -116,7 +117,7 @@ def test_scores_cover_the_vocabulary_and_absent_labels_score_lowest():
 
 def test_mismatched_inputs_are_refused_with_the_reason():
     model = create("test_centroid").fit(_dataset([0, 1] * 5))
-    no_gaze = SvmInputs(np.zeros((2, 432), dtype=np.float32), svm_schema(gaze=False))
+    no_gaze = SvmFeatures.from_values(np.zeros((2, 432)), gaze=False)
     with pytest.raises(HaraInputError, match="The model 'test_centroid' reads 'svm684' inputs; these are 'svm432'"):
         model.scores(no_gaze)
     other = LabelVocabulary(("rest", "work"), "rest")
@@ -127,10 +128,10 @@ def test_mismatched_inputs_are_refused_with_the_reason():
 
     shuffled = replace(renamed, columns=(renamed.columns[1], renamed.columns[0]) + renamed.columns[2:])
     with pytest.raises(HaraInputError, match="column 0 is 'gaze1.props.plane' instead of 'gaze1.props.movable'"):
-        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), shuffled))
+        model.scores(SvmFeatures(np.zeros(1), np.zeros((1, 684)), np.ones((1, 684), dtype=bool), shuffled))
     stale = replace(renamed, version="hara-features-0")
     with pytest.raises(HaraInputError, match="trained on features of version 'hara-features-1'; these are 'hara-features-0'"):
-        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), stale))
+        model.scores(SvmFeatures(np.zeros(1), np.zeros((1, 684)), np.ones((1, 684), dtype=bool), stale))
 
 
 def test_save_and_load_round_trip(tmp_path):
@@ -287,7 +288,7 @@ def test_a_loaded_model_refuses_data_with_other_labels_or_features(tmp_path):
     with pytest.raises(HaraInputError, match=r"^The model was trained with the labels \['null', 'reaching', .*\]; "
                                              r"the data has \['rest', 'aim', 'strike'\]\.$"):
         model.predict(_dataset([0, 1, 2], vocabulary=other))
-    no_gaze = SvmInputs(np.zeros((2, 432), dtype=np.float32), svm_schema(gaze=False))
+    no_gaze = SvmFeatures.from_values(np.zeros((2, 432)), gaze=False)
     with pytest.raises(HaraInputError, match="^The model 'svm' reads 'svm684' inputs; these are 'svm432'"):
         model.scores(no_gaze)
     from dataclasses import replace
@@ -295,11 +296,11 @@ def test_a_loaded_model_refuses_data_with_other_labels_or_features(tmp_path):
     schema = svm_schema(gaze=True)
     swapped = replace(schema, columns=schema.columns[:10] + (schema.columns[11], schema.columns[10]) + schema.columns[12:])
     with pytest.raises(HaraInputError, match=f"column 10 is '{schema.columns[11]}' instead of '{schema.columns[10]}'"):
-        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), swapped))
+        model.scores(SvmFeatures(np.zeros(1), np.zeros((1, 684)), np.ones((1, 684), dtype=bool), swapped))
     newer = replace(schema, version="hara-features-2")
     with pytest.raises(HaraInputError, match="trained on features of version 'hara-features-1'; these are "
                                              "'hara-features-2'. Train the model again"):
-        model.scores(SvmInputs(np.zeros((1, 684), dtype=np.float32), newer))
+        model.scores(SvmFeatures(np.zeros(1), np.zeros((1, 684)), np.ones((1, 684), dtype=bool), newer))
     # The data it was trained for still goes through.
     np.testing.assert_array_equal(model.predict(train), create("svm").fit(train).predict(train))
 

@@ -7,8 +7,9 @@ import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier as _Hgb
 from threadpoolctl import threadpool_limits
 
+from hara.data.datasets import Dataset, SessionInfo
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset, SessionInfo
+from hara.features import SvmFeatures
 from hara.labels import LabelVocabulary
 from hara.models import create, load_model, read_model_file, write_model_file
 from hara.models.trees import _tree_arrays, tree_raw_predictions
@@ -42,7 +43,7 @@ def test_binary_trees_match_scikit_learn():
     labels = (values[:, 0] > 0).astype(np.int64)
     data = Dataset(vocabulary=LabelVocabulary(("rest", "work"), "rest"), sessions=(SessionInfo("s"),),
                    session_ids=np.zeros(300, dtype=np.int64), times_s=np.arange(300) / 10, label_ids=labels,
-                   svm684=values)
+                   computed={"svm684": SvmFeatures.from_values(values)})
     model = create("hgb", **SMALL).fit(data)
     reference = HistGradientBoostingClassifier(max_iter=8, max_leaf_nodes=8, max_features=0.5, early_stopping=False,
                                                random_state=0).fit(values, labels)

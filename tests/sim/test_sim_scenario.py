@@ -67,7 +67,7 @@ scene:
     [
         (
             "gaze: {gaze_leed: 1}\n",
-            r"scenario\.yaml: unknown key 'gaze_leed' in 'gaze'; allowed keys are lead_s, noise_deg, ",
+            r"scenario\.yaml, line 1: unknown key 'gaze_leed' in 'gaze'; allowed keys are lead_s, noise_deg, ",
         ),
         ("gaze_lead: 1\n", r"unknown key 'gaze_lead' in the scenario; allowed keys are name, scene, layout, actors"),
         ("gaze: {noise_deg: -1}\n", r"'gaze\.noise_deg' must be a number >= 0 and <= 45\. Got -1 instead\."),
@@ -112,7 +112,7 @@ def test_invalid_scenarios_name_the_key_and_the_allowed_values(tmp_path: Path, t
 
 
 def test_an_embedded_scene_error_names_the_scenario(tmp_path: Path) -> None:
-    with pytest.raises(HaraInputError, match=r"scenario\.yaml \(embedded scene\): 'objects' must map"):
+    with pytest.raises(HaraInputError, match=r"scenario\.yaml \(embedded scene\), line 1: 'objects' must map"):
         load_scenario(write(tmp_path, "scene: {name: x, objects: {}}\n"))
 
 
@@ -125,5 +125,18 @@ def test_a_scene_without_tables_is_refused(tmp_path: Path) -> None:
 def test_missing_and_broken_files(tmp_path: Path) -> None:
     with pytest.raises(HaraInputError, match=r"no such scenario file"):
         load_scenario(tmp_path / "nothing.yaml")
-    with pytest.raises(HaraInputError, match=r"not a valid YAML scenario file"):
+    with pytest.raises(HaraInputError, match=r"scenario\.yaml, line 2: not valid YAML \(while parsing a flow sequence"):
         load_scenario(write(tmp_path, "gaze: [unclosed\n"))
+
+
+def test_errors_name_the_line_of_the_key(tmp_path: Path) -> None:
+    with pytest.raises(HaraInputError, match=r"scenario\.yaml, line 3: 'gaze\.noise_deg' must be a number >= 0"):
+        load_scenario(write(tmp_path, "name: x\ngaze:\n  noise_deg: -1\n"))
+    with pytest.raises(HaraInputError, match=r"scenario\.yaml, line 3: 'actors\[1\]\.height_m' must be a number"):
+        load_scenario(write(tmp_path, "actors:\n  - {name: a}\n  - {name: b, height_m: -1}\n"))
+
+
+def test_a_key_given_twice_is_refused_with_both_lines(tmp_path: Path) -> None:
+    text = "gaze:\n  lead_s: 0\n  noise_deg: 1.5\n  lead_s: 0.2\n"
+    with pytest.raises(HaraInputError, match=r"scenario\.yaml, line 4: the key 'lead_s' is given twice, on lines 2 and 4\.$"):
+        load_scenario(write(tmp_path, text))

@@ -13,7 +13,7 @@ from viz_fixtures import make_predictions
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.predictions import (
-    Anticipation,
+    AnticipationSeries,
     Predictions,
     Recognition,
     read_predictions,
@@ -35,8 +35,9 @@ def test_round_trip_keeps_every_dataset(tmp_path, predictions):
     assert back.object_names == predictions.object_names and back.joint_names == predictions.joint_names
     assert back.score_kind == "probability" and back.session == "test"
     np.testing.assert_array_equal(back.recognition.times_s, predictions.recognition.times_s)
-    np.testing.assert_allclose(back.recognition.scores, predictions.recognition.scores, rtol=1e-6)
+    np.testing.assert_array_equal(back.recognition.scores, predictions.recognition.scores)  # float64: exact
     np.testing.assert_array_equal(back.recognition.label_ids, predictions.recognition.label_ids)
+    assert back.recognition.posteriors is None
     a, b = predictions.anticipation, back.anticipation
     for name in ("times_s", "step_times_s", "label_ids", "object_index", "joint_index"):
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
@@ -46,7 +47,28 @@ def test_round_trip_keeps_every_dataset(tmp_path, predictions):
         assert root.attrs["format"] == "hara-predictions" and root.attrs["format_version"] == 1
         assert json.loads(root.attrs["vocabulary"])[3] == "pouring"
         assert root["anticipation/trajectories"].shape == (2, 3, 11, 3)
-        assert root["recognition/scores"].dtype == np.float32
+        assert root["recognition/scores"].dtype == np.float64
+
+
+def test_posteriors_round_trip_and_old_float32_scores_read(tmp_path, predictions):
+    rec = predictions.recognition
+    posteriors = np.full(rec.scores.shape, 1.0 / rec.scores.shape[1])
+    posteriors[:, 0] += 0.5
+    posteriors /= posteriors.sum(axis=1, keepdims=True)
+    smoothed = dataclasses.replace(rec, posteriors=posteriors, label_ids=np.zeros(len(rec), dtype=np.int64))
+    write_predictions(tmp_path / "p.h5", dataclasses.replace(predictions, recognition=smoothed))
+    back = read_predictions(tmp_path / "p.h5").recognition
+    np.testing.assert_array_equal(back.posteriors, posteriors)
+    np.testing.assert_allclose(back.confidence, posteriors[:, 0])
+    with h5py.File(tmp_path / "p.h5", "r+") as root:  # as hara wrote scores before 2026-12-18
+        scores = root["recognition/scores"][()]
+        del root["recognition/scores"]
+        root["recognition/scores"] = scores.astype(np.float32)
+    np.testing.assert_allclose(read_predictions(tmp_path / "p.h5").recognition.scores, rec.scores, rtol=1e-6)
+    with pytest.raises(HaraInputError, match="posteriors must be probabilities whose rows sum to 1"):
+        dataclasses.replace(rec, posteriors=posteriors * 2)
+    with pytest.raises(HaraInputError, match=r"posteriors must have the scores' shape \(20, 8\)"):
+        dataclasses.replace(rec, posteriors=posteriors[:, :3])
 
 
 def test_recognition_only_and_poses_with_quaternions(tmp_path, predictions):
@@ -136,7 +158,7 @@ def _anticipation(**changes):
         trajectories=np.zeros((2, 2, 5, 3)),
     )
     fields.update(changes)
-    return Anticipation(**fields)
+    return AnticipationSeries(**fields)
 
 
 def test_anticipation_validation():

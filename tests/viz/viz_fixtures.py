@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hara.labels import LabelVocabulary
-from hara.predictions import Anticipation, Predictions, Recognition
+from hara.predictions import AnticipationSeries, Predictions, Recognition
 from hara.recording import Recording
 
 
@@ -55,7 +55,7 @@ def make_predictions(
         vocabulary=vocabulary,
         model="test-model",
         recognition=recognition,
-        anticipation=Anticipation(a_times, step_times, label_ids, a_scores, object_index, joint_index, positions),
+        anticipation=AnticipationSeries(a_times, step_times, label_ids, a_scores, object_index, joint_index, positions),
         object_names=recording.scene.object_names,
         joint_names=recording.scene.skeleton.joints,
         session="test",

@@ -24,10 +24,10 @@ from hara.anticipation.rollout import future_times, hand_poses, rollout_recordin
 from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_trajectories
 from hara.anticipation.state import SceneState, scene_state
 from hara.anticipation.trajectories import MOVES, Trajectories
+from hara.data.inputs import ModelInputs, input_window
 from hara.errors import HaraInputError
 from hara.models.base import Recognizer
-from hara.models.inputs import ModelInputs, concat_inputs, inputs_from_recording
-from hara.recording import GAZE_MAX_GAP_S, Recording
+from hara.recording import Recording
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -38,8 +38,6 @@ Sampler = Callable[[SceneState, np.random.Generator, FloatArray, float, tuple[st
 HORIZONS_S: tuple[float, ...] = (0.5, 1.0, 2.0)
 DEFAULT_HORIZON_S = 1.0
 DEFAULT_TOP_K = 3
-#: How far back the inputs at one time read (1 s of changes or sequence, and some slack), seconds.
-INPUT_REACH_S = 1.2
 #: Probabilities are floored here before their logarithm.
 _PROBABILITY_FLOOR = 1e-6
 
@@ -210,7 +208,7 @@ class Anticipator:
         if len(trajectories) == 0:
             return np.zeros(0)
         rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
-        scores = self.model.scores(inputs_from_recording(self.model.input_kind, rolled, sample_times))
+        scores = self.model.scores(self.model.input_kind.compute(rolled, sample_times))
         return self._weighed(recording, state, self._own(scores, trajectories), trajectories)
 
     def _weighed(self, recording: Recording, state: SceneState, own: FloatArray, trajectories: Trajectories) -> FloatArray:
@@ -227,11 +225,12 @@ class Anticipator:
         """As :meth:`score`, one rollout and one feature computation per trajectory (the reference path)."""
         if len(trajectories) == 0:
             return np.zeros(0)
+        kind = self.model.input_kind
         parts = []
         for k in range(len(trajectories)):
             rolled, sample_times = rollout_recording(recording, state, trajectories.take([k]), self.horizon_s)
-            parts.append(inputs_from_recording(self.model.input_kind, rolled, sample_times))
-        own = self._own(self.model.scores(concat_inputs(parts)), trajectories)
+            parts.append(kind.compute(rolled, sample_times))
+        own = self._own(self.model.scores(kind.concat(parts)), trajectories)
         return self._weighed(recording, state, own, trajectories)
 
     def _own(self, scores: FloatArray, trajectories: Trajectories) -> FloatArray:
@@ -294,12 +293,12 @@ class Anticipator:
 def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> ModelInputs:
     """``model``'s inputs at ``time_s``, computed on the stretch of ``recording`` they read.
 
-    The last :data:`INPUT_REACH_S` and the gaze samples just after ``time_s`` that its
-    interpolation uses, so that the inputs equal those of the whole recording at a fraction
-    of the cost (a live window has no samples after its newest frame and holds the last one).
+    The window reaches back as far as the model's input kind reads
+    (:func:`~hara.data.inputs.input_window`), so the inputs equal those of the whole
+    recording at a fraction of the cost.
     """
-    window = recording.window(time_s - INPUT_REACH_S, time_s + 2.0 * GAZE_MAX_GAP_S)
-    return inputs_from_recording(model.input_kind, window, [time_s])
+    kind = model.input_kind
+    return kind.compute(input_window(recording, time_s, kind.reach_s), [time_s])
 
 
 def seed_for_time(time_s: npt.ArrayLike, session: int = 0) -> int:

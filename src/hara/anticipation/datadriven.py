@@ -15,7 +15,6 @@ scores them as it scores the hand-made ones, and the null trajectory is always a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -25,13 +24,10 @@ from hara import geometry
 from hara.anticipation.samplers import null_trajectory
 from hara.anticipation.state import HOLD_DISTANCE_M, MOTION_LOOKBACK_S, SceneState
 from hara.anticipation.trajectories import MOVES, Trajectories
+from hara.data.datasets import Dataset
 from hara.errors import HaraInputError
 from hara.features.frames import frame_indices_at
-from hara.recording_file import read_recording
 from hara.scene import Scene
-
-if TYPE_CHECKING:
-    from hara.evaluation.datasets import Dataset
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -144,14 +140,12 @@ class MotionLibrary:
             rows = np.flatnonzero((train.session_ids == session) & (future >= 0))
             if rows.size == 0:
                 continue
-            info = train.sessions[int(session)]
-            if not info.path:
-                raise HaraInputError(f"The session {info.name!r} has no file to learn motion from.")
-            recording = read_recording(info.path)
+            recording = train.recording(int(session), purpose="to learn motion from")
             if scene is None:
                 scene = recording.scene
             elif recording.scene.object_names != scene.object_names:
-                raise HaraInputError(f"{info.path}: its objects {list(recording.scene.object_names)} differ from "
+                raise HaraInputError(f"{train.sessions[int(session)].path}: its objects "
+                                     f"{list(recording.scene.object_names)} differ from "
                                      f"the other sessions' {list(scene.object_names)}.")
             labels = [train.vocabulary.names[i] for i in train.label_ids[future[rows]]]
             parts.append((*_session_motion(recording, train.times_s[rows], times), labels))  # type: ignore[arg-type]

@@ -12,8 +12,8 @@ from hara.cli.common import data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
 if TYPE_CHECKING:
+    from hara.data.datasets import DatasetSplit
     from hara.evaluation.anticipation import AnticipationEvaluation
-    from hara.evaluation.datasets import DatasetSplit
 
 
 @app.command()
@@ -89,7 +89,7 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
 def _write_predictions(folder: Path, row: AnticipationEvaluation, split: DatasetSplit, *, force: bool) -> None:
     import numpy as np
 
-    from hara.evaluation.anticipation_report import session_predictions
+    from hara.evaluation.anticipation_report import anticipation_predictions
     from hara.predictions import write_predictions
 
     if folder.exists() and not folder.is_dir():
@@ -98,5 +98,5 @@ def _write_predictions(folder: Path, row: AnticipationEvaluation, split: Dataset
     sessions = [int(i) for i in np.unique(row.samples.session_ids)]
     for index in sessions:
         name = split.validation.sessions[index].name
-        write_predictions(folder / f"{name}.anticipation.h5", session_predictions(row, split, index), force=force)
+        write_predictions(folder / f"{name}.anticipation.h5", anticipation_predictions(row, split, index), force=force)
     click.echo(f"wrote the anticipations of {row.name} for {len(sessions)} sessions to {folder}")

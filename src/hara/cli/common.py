@@ -75,7 +75,7 @@ def load_split(data: Sequence[Path], *, split: str | None, train_fraction: float
                rate_hz: float, cache_dir: Path | None, no_cache: bool, default: dict[str, Any] | None = None) -> Any:
     """The training and validation samples the data options ask for; options not given come
     from ``default`` (a model's training split) or the thesis's protocol."""
-    from hara.evaluation.datasets import DEFAULT_TRAIN_FRACTION, build_split
+    from hara.data.datasets import DEFAULT_TRAIN_FRACTION, build_split
 
     how = default or {}
     chosen = split or str(how.get("split", "time"))

@@ -125,8 +125,9 @@ def import_pupil_command(export_dir: Path, into: Path, out: Path | None, force: 
                          sync_event: str | None, clock: str | None, headset: str | None, min_confidence: float,
                          direction: str, far_distance: float, eye: int, replace_gaze: bool) -> None:
     """Add gaze from a Pupil Player export (or a raw Pupil Capture recording) to a session."""
-    from hara.importers.pupil import ClockSync, import_pupil
+    from hara.importers.pupil import import_pupil
     from hara.recording_file import read_recording
+    from hara.timing import ClockSync
 
     target, replace = _session_target(into, out, force)
     if sync_event is not None:

@@ -106,9 +106,9 @@ def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_
     The split defaults to the one the model was trained with.
     """
     from hara.evaluation.evaluate import evaluate as run_evaluation
-    from hara.evaluation.evaluate import smoother_for
     from hara.evaluation.report import write_evaluation_report
     from hara.models import load_model
+    from hara.recognition import smoother_for
 
     model = load_model(model_file)
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
@@ -131,12 +131,12 @@ def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_
 def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: bool) -> None:
     import numpy as np
 
-    from hara.evaluation.evaluate import session_predictions
+    from hara.evaluation.evaluate import recognition_predictions
     from hara.predictions import write_predictions
 
     sessions = [int(i) for i in np.unique(validation.session_ids)]
     if len(sessions) == 1 and path.suffix:
-        write_predictions(path, session_predictions(evaluation, validation, sessions[0]), force=force)
+        write_predictions(path, recognition_predictions(evaluation, validation, sessions[0]), force=force)
         click.echo(f"wrote predictions for {validation.sessions[sessions[0]].name} to {path}")
         return
     if path.exists() and not path.is_dir():
@@ -145,7 +145,7 @@ def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: b
     path.mkdir(parents=True, exist_ok=True)
     for index in sessions:
         name = validation.sessions[index].name
-        write_predictions(path / f"{name}.predictions.h5", session_predictions(evaluation, validation, index),
+        write_predictions(path / f"{name}.predictions.h5", recognition_predictions(evaluation, validation, index),
                           force=force)
     click.echo(f"wrote predictions for {len(sessions)} sessions to {path}")
 

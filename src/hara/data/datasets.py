@@ -1,11 +1,11 @@
-# Interface used by the LSTM recognizers (issue 7): keep it stable.
 """Datasets of labeled samples from session files, and their splits (DESIGN.md 8, thesis 6).
 
 A :class:`Dataset` is a struct of arrays over S samples: which session, the time, the true
 label; and the model inputs of every input kind on request (``dataset.inputs(kind)``,
-see :mod:`hara.models.inputs`): the SVM vectors come from the per-session feature cache
-(:func:`hara.features.session_features`), the LSTM sequences are computed from the session
-files at the sample times the first time they are asked for, and kept.
+see :mod:`hara.data.inputs`): the SVM vectors come from the per-session feature cache
+(:func:`hara.features.session_features`), other kinds are made from those when they can be
+(the 432 vector is a column selection) or computed from the session files at the sample
+times the first time they are asked for, and kept.
 
 The protocol of the thesis is :func:`load_sessions` then :func:`split_by_time`: per session
 the leading and trailing background segments are dropped, samples are taken at 10 Hz, the
@@ -16,37 +16,29 @@ does all of it from a folder of session files.
 
 from __future__ import annotations
 
-import json
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from hara.data.inputs import SVM684, InputKind, ModelInputs, input_kind
 from hara.errors import HaraInputError
-from hara.features import svm_schema
-from hara.features.store import session_features
+from hara.features.store import DEFAULT_RATE_HZ, session_features
+from hara.features.svm import SvmFeatures
 from hara.labels import LabelVocabulary
-from hara.models.base import ProgressCallback
-from hara.models.inputs import (
-    ModelInputs,
-    SvmInputs,
-    check_input_kind,
-    concat_inputs,
-    inputs_from_recording,
-    take_inputs,
-)
-from hara.recording_file import FORMAT_NAME as RECORDING_FORMAT
-from hara.recording_file import read_recording
+from hara.recording import Recording
+from hara.recording_file import is_recording_file, read_recording, read_recording_metadata
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 
-DEFAULT_RATE_HZ = 10.0
+#: ``progress(done, total)``: called as long work advances (sessions, epochs, fits); ``total`` may change.
+ProgressCallback = Callable[[int, int], None]
+
 DEFAULT_TRAIN_FRACTION = 0.8
 #: The ways to split: the thesis's per-session time split, whole sessions, whole actors.
 SPLITS: tuple[str, ...] = ("time", "session", "actor")
@@ -86,9 +78,9 @@ class Dataset:
         Sample times, seconds from the start of the sample's session.
     label_ids : ndarray of int64, shape (S,)
         The true label of each sample.
-    svm684 : ndarray of float32, shape (S, 684), or None
-        The SVM vectors (0 where missing); None computes them from the session files
-        when asked for.
+    computed : mapping of str to ModelInputs
+        Inputs already at hand, by kind name (the SVM vectors of the feature cache, say),
+        one row per sample; other kinds are computed when asked for.
 
     Samples of one session are kept in time order and sessions follow each other, so that
     :meth:`runs` finds each session's stretches of consecutive samples.
@@ -99,8 +91,7 @@ class Dataset:
     session_ids: IntArray
     times_s: FloatArray
     label_ids: IntArray
-    svm684: NDArray[np.float32] | None = None
-    _inputs: dict[str, ModelInputs] = field(default_factory=dict, repr=False)
+    computed: Mapping[str, ModelInputs] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         ids = np.asarray(self.session_ids, dtype=np.int64)
@@ -114,11 +105,15 @@ class Dataset:
         if labels.size and (labels.min() < 0 or labels.max() >= len(self.vocabulary)):
             raise HaraInputError(f"Dataset label ids must lie in 0..{len(self.vocabulary) - 1} "
                                  f"(the labels {list(self.vocabulary.names)}).")
-        if self.svm684 is not None:
-            values = np.asarray(self.svm684, dtype=np.float32)
-            if values.shape != (ids.size, len(svm_schema(gaze=True))):
-                raise HaraInputError(f"Dataset svm684 must have shape ({ids.size}, 684). Got {values.shape} instead.")
-            object.__setattr__(self, "svm684", values)
+        computed: dict[str, ModelInputs] = {}
+        for name, inputs in self.computed.items():
+            kind = input_kind(name)
+            if not kind.accepts(inputs):
+                raise HaraInputError(f"The dataset's {name!r} inputs are not of that kind.")
+            if len(inputs) != ids.size:
+                raise HaraInputError(f"The dataset's {name!r} inputs have {len(inputs)} rows for {ids.size} samples.")
+            computed[kind.name] = inputs
+        object.__setattr__(self, "computed", computed)
         object.__setattr__(self, "session_ids", ids)
         object.__setattr__(self, "times_s", times)
         object.__setattr__(self, "label_ids", labels)
@@ -169,55 +164,58 @@ class Dataset:
     # ----------------------------------------------------------------------------------
     # Model inputs
 
-    def inputs(self, kind: str) -> ModelInputs:
-        """The model inputs of ``kind`` for every sample, in sample order (computed once, then kept).
+    def inputs(self, kind: InputKind | str) -> ModelInputs:
+        """The model inputs of ``kind`` for every sample, in sample order (made once, then kept).
 
-        ``svm684`` and ``svm432`` are float32 (S, 684) and (S, 432) matrices
-        (:class:`~hara.models.inputs.SvmInputs`); ``sequence`` is
-        :class:`~hara.features.SequenceInputs` (about 3.5 kB per sample for the thesis scene).
+        ``svm684`` and ``svm432`` are :class:`~hara.features.SvmFeatures` of 684 and 432
+        columns; ``sequence`` is :class:`~hara.features.SequenceInputs` (about 3.5 kB per
+        sample for the thesis scene).
 
         Raises
         ------
         HaraInputError
             For an unknown kind, or when the inputs must be computed and a session has no file.
         """
-        check_input_kind(kind)
-        if kind not in self._inputs:
-            self._inputs[kind] = self._compute_inputs(kind)
-        return self._inputs[kind]
+        chosen = input_kind(kind)
+        computed = self.computed
+        assert isinstance(computed, dict)  # made a dict of our own in __post_init__
+        if chosen.name not in computed:
+            if chosen.derived_from is not None:  # e.g. the 432 vector: columns of the 684 vector
+                computed[chosen.name] = chosen.derive(self.inputs(chosen.derived_from))
+            else:
+                computed[chosen.name] = self._from_recordings(chosen)
+        return computed[chosen.name]
 
-    def _compute_inputs(self, kind: str) -> ModelInputs:
-        if kind in ("svm684", "svm432"):
-            if self.svm684 is None:
-                full = self._from_recordings("svm684")
-                assert isinstance(full, SvmInputs)
-                object.__setattr__(self, "svm684", full.values)
-            assert self.svm684 is not None
-            if kind == "svm684":
-                return SvmInputs(self.svm684, svm_schema(gaze=True))
-            columns = svm_schema(gaze=True).indices(svm_schema(gaze=False).columns)
-            return SvmInputs(self.svm684[:, columns], svm_schema(gaze=False))
-        return self._from_recordings(kind)
-
-    def _from_recordings(self, kind: str) -> ModelInputs:
+    def _from_recordings(self, kind: InputKind) -> ModelInputs:
         """Inputs computed from the session files, one session at a time."""
         order = np.argsort(self.session_ids, kind="stable")
         parts: list[ModelInputs] = []
         for index in np.unique(self.session_ids):
-            session = self.sessions[int(index)]
-            if not session.path:
-                raise HaraInputError(f"The session {session.name!r} has no file to compute {kind!r} inputs from.")
             rows = order[self.session_ids[order] == index]
-            recording = read_recording(session.path)
-            parts.append(inputs_from_recording(kind, recording, self.times_s[rows]))
+            recording = self.recording(int(index), purpose=f"to compute {kind.name!r} inputs from")
+            parts.append(kind.compute(recording, self.times_s[rows]))
         if not parts:
-            return _empty_inputs(kind)
+            return kind.empty()
         inverse = np.empty_like(order)
         inverse[order] = np.arange(order.size)
-        return take_inputs(concat_inputs(parts), inverse)
+        return kind.take(kind.concat(parts), inverse)
+
+    def recording(self, session: int, *, purpose: str = "to read") -> Recording:
+        """The recording of ``sessions[session]``, read from its file.
+
+        Raises
+        ------
+        HaraInputError
+            When the session was made in memory and has no file (the message ends with
+            ``purpose``), or as :func:`~hara.recording_file.read_recording`.
+        """
+        info = self.sessions[session]
+        if not info.path:
+            raise HaraInputError(f"The session {info.name!r} has no file {purpose}.")
+        return read_recording(info.path)
 
     def subset(self, index: npt.ArrayLike) -> Dataset:
-        """The samples ``index`` (integer indices or a boolean mask), with their computed inputs."""
+        """The samples ``index`` (integer indices or a boolean mask), with their inputs at hand."""
         rows = np.asarray(index)
         if rows.dtype == bool:
             rows = np.flatnonzero(rows)
@@ -228,16 +226,13 @@ class Dataset:
             session_ids=self.session_ids[rows],
             times_s=self.times_s[rows],
             label_ids=self.label_ids[rows],
-            svm684=None if self.svm684 is None else self.svm684[rows],
-            _inputs={kind: take_inputs(inputs, rows) for kind, inputs in self._inputs.items()
-                     if kind not in ("svm684", "svm432")},
+            computed={name: input_kind(name).take(inputs, rows) for name, inputs in self.computed.items()},
         )
 
-
-def _empty_inputs(kind: str) -> ModelInputs:
-    if kind == "sequence":
-        raise HaraInputError("The dataset has no samples to compute sequence inputs for.")
-    return SvmInputs(np.zeros((0, 684), dtype=np.float32), svm_schema(gaze=True))
+    def relabeled(self, label_ids: npt.ArrayLike) -> Dataset:
+        """The same samples and inputs with other labels (e.g. the label some time later)."""
+        return Dataset(vocabulary=self.vocabulary, sessions=self.sessions, session_ids=self.session_ids,
+                       times_s=self.times_s, label_ids=np.asarray(label_ids), computed=dict(self.computed))
 
 
 @dataclass(frozen=True)
@@ -273,7 +268,7 @@ def find_sessions(data: str | Path | Sequence[str | Path]) -> list[Path]:
     for item in items:
         path = Path(item)
         if path.is_dir():
-            paths += [p for p in sorted(path.glob("*.h5")) if _is_recording(p)]
+            paths += [p for p in sorted(path.glob("*.h5")) if is_recording_file(p)]
         elif path.is_file():
             paths.append(path)
         else:
@@ -282,25 +277,6 @@ def find_sessions(data: str | Path | Sequence[str | Path]) -> list[Path]:
         where = ", ".join(str(i) for i in items)
         raise HaraInputError(f"{where}: no session files (hara recordings, *.h5) found.")
     return paths
-
-
-def _is_recording(path: Path) -> bool:
-    try:
-        with h5py.File(path, "r") as root:
-            name = root.attrs.get("format")
-    except OSError:
-        return False
-    return (name.decode() if isinstance(name, bytes) else name) == RECORDING_FORMAT
-
-
-def _session_actor(path: Path) -> str:
-    try:
-        with h5py.File(path, "r") as root:
-            raw = root.attrs.get("metadata_json", "{}")
-        metadata = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
-    except (OSError, ValueError):
-        return ""
-    return str(metadata.get("actor", "")) if isinstance(metadata, dict) else ""
 
 
 def _unique_name(stem: str, taken: set[str]) -> str:
@@ -358,7 +334,7 @@ def load_sessions(
     first_source = ""
     taken: set[str] = set()
     sessions: list[SessionInfo] = []
-    ids, times, labels, values = [], [], [], []
+    ids, times, labels, vectors = [], [], [], []
     for done, item in enumerate(paths, start=1):
         path = Path(item)
         features, _ = session_features(path, rate_hz=rate_hz, cache_dir=cache_dir)
@@ -377,15 +353,17 @@ def load_sessions(
         if count == 0:
             raise HaraInputError(f"{path}: the session holds only the background label {vocabulary.background!r}.")
         ids.append(np.full(count, len(sessions), dtype=np.int64))
-        sessions.append(SessionInfo(name=_unique_name(path.stem, taken), path=str(path), actor=_session_actor(path)))
+        sessions.append(SessionInfo(name=_unique_name(path.stem, taken), path=str(path),
+                                    actor=read_recording_metadata(path).get("actor", "")))
         times.append(features.times_s[keep])
         labels.append(features.label_ids[keep])
-        values.append(features.values[keep])
+        vectors.append(features.features.take(np.arange(features.times_s.size)[keep]))
         if progress is not None:
             progress(done, len(paths))
     assert vocabulary is not None
     return Dataset(vocabulary=vocabulary, sessions=tuple(sessions), session_ids=np.concatenate(ids),
-                   times_s=np.concatenate(times), label_ids=np.concatenate(labels), svm684=np.concatenate(values))
+                   times_s=np.concatenate(times), label_ids=np.concatenate(labels),
+                   computed={SVM684.name: SvmFeatures.concat(vectors)})
 
 
 # --------------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -27,25 +27,22 @@ from hara.anticipation.anticipator import (
     DEFAULT_TOP_K,
     Anticipation,
     Anticipator,
-    current_inputs,
     seed_for_time,
 )
 from hara.anticipation.datadriven import future_rows
 from hara.anticipation.rollout import future_times
+from hara.data.datasets import Dataset, ProgressCallback
+from hara.data.metrics import FrameMetrics, frame_metrics
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset
-from hara.evaluation.metrics import FrameMetrics, frame_metrics
 from hara.labels import LabelVocabulary
 from hara.models.base import Recognizer
+from hara.recognition import live_window, recognize
 from hara.recording import Recording
-from hara.recording_file import read_recording
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-#: ``progress(done, total)``.
-ProgressCallback = Callable[[int, int], None]
 #: Samples per second of the anticipation evaluation (the thesis's 1 Hz).
-DEFAULT_RATE_HZ = 1.0
+ANTICIPATION_RATE_HZ = 1.0
 
 
 @dataclass(frozen=True)
@@ -78,7 +75,7 @@ def future_label_rows(dataset: Dataset, horizon_s: float) -> IntArray:
 
 
 def anticipation_samples(dataset: Dataset, *, horizon_s: float = DEFAULT_HORIZON_S,
-                         rate_hz: float = DEFAULT_RATE_HZ) -> AnticipationSamples:
+                         rate_hz: float = ANTICIPATION_RATE_HZ) -> AnticipationSamples:
     """The samples at ``rate_hz`` (times on that grid) that have a labeled sample ``horizon_s`` later.
 
     Raises
@@ -238,16 +235,13 @@ class _Sessions:
 
     def get(self, index: int) -> Recording:
         if index != self._index:
-            info = self.dataset.sessions[index]
-            if not info.path:
-                raise HaraInputError(f"The session {info.name!r} has no file to anticipate on.")
-            self._recording, self._index = read_recording(info.path), index
+            self._recording, self._index = self.dataset.recording(index, purpose="to anticipate on"), index
         assert self._recording is not None
         return self._recording
 
 
 def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str | None = None,
-                     rate_hz: float = DEFAULT_RATE_HZ, progress: ProgressCallback | None = None,
+                     rate_hz: float = ANTICIPATION_RATE_HZ, progress: ProgressCallback | None = None,
                      samples: AnticipationSamples | None = None, threads: int | None = 1) -> AnticipationEvaluation:
     """Anticipation with sampled trajectories scored by ``anticipator``'s model (thesis 6.4).
 
@@ -290,14 +284,11 @@ def direct_training_set(train: Dataset, horizon_s: float) -> Dataset:
     keep = np.flatnonzero(future >= 0)
     if keep.size == 0:
         raise HaraInputError(f"No training sample has a label {horizon_s:g} s later.")
-    subset = train.subset(keep)
-    return Dataset(vocabulary=subset.vocabulary, sessions=subset.sessions, session_ids=subset.session_ids,
-                   times_s=subset.times_s, label_ids=train.label_ids[future[keep]], svm684=subset.svm684,
-                   _inputs=dict(subset._inputs))
+    return train.subset(keep).relabeled(train.label_ids[future[keep]])
 
 
 def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float = DEFAULT_HORIZON_S,
-                    top_k: int = DEFAULT_TOP_K, name: str | None = None, rate_hz: float = DEFAULT_RATE_HZ,
+                    top_k: int = DEFAULT_TOP_K, name: str | None = None, rate_hz: float = ANTICIPATION_RATE_HZ,
                     samples: AnticipationSamples | None = None, threads: int | None = 1,
                     fit_s: float | None = None) -> AnticipationEvaluation:
     """A direct anticipation model (trained on :func:`direct_training_set`): its top k labels now.
@@ -313,7 +304,7 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
         for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
             recording = sessions.get(int(session))
             start = time.perf_counter()
-            scores = model.scores(current_inputs(model, recording, float(t)))[0]
+            scores = recognize(model, live_window(recording, float(t), model), [float(t)]).scores[0]
             latency[i] = time.perf_counter() - start
             ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
             ranked_scores[i] = scores[ranked[i]]

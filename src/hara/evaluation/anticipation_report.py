@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator
+from hara.data.datasets import DatasetSplit
 from hara.evaluation.anticipation import (
-    DEFAULT_RATE_HZ,
+    ANTICIPATION_RATE_HZ,
     AnticipationEvaluation,
     anticipation_samples,
     anticipation_table,
@@ -27,11 +28,8 @@ from hara.evaluation.anticipation import (
     evaluate_direct,
     evaluate_sampled,
 )
-from hara.evaluation.datasets import DatasetSplit
 from hara.models.base import Recognizer, create
-from hara.predictions import Anticipation as AnticipationPredictions
-from hara.predictions import Predictions
-from hara.recording_file import read_recording
+from hara.predictions import AnticipationSeries, Predictions
 
 #: ``progress(message, done, total)``: the row being computed and the steps done in it.
 RowProgress = Callable[[str, int, int], None]
@@ -45,7 +43,7 @@ def run_anticipation(
     *,
     horizon_s: float = DEFAULT_HORIZON_S,
     top_k: int = DEFAULT_TOP_K,
-    rate_hz: float = DEFAULT_RATE_HZ,
+    rate_hz: float = ANTICIPATION_RATE_HZ,
     data_driven: bool = True,
     direct_model: str | None = DEFAULT_DIRECT_MODEL,
     progress: RowProgress | None = None,
@@ -115,11 +113,11 @@ def results_json(rows: Sequence[AnticipationEvaluation]) -> dict[str, Any]:
     return {row.name: row.to_dict() for row in rows}
 
 
-def session_predictions(row: AnticipationEvaluation, split: DatasetSplit, session: int) -> Predictions:
+def anticipation_predictions(row: AnticipationEvaluation, split: DatasetSplit, session: int) -> Predictions:
     """One session's anticipated top-k trajectories of a sampled row, as a predictions file holds them."""
     keep = np.flatnonzero(row.samples.session_ids == session)
-    recording_scene = read_recording(split.validation.sessions[session].path).scene
-    anticipation = AnticipationPredictions(
+    recording_scene = split.validation.recording(session).scene
+    anticipation = AnticipationSeries(
         times_s=row.samples.times_s[keep],
         step_times_s=row.step_times_s,
         label_ids=row.ranked_ids[keep],
@@ -188,10 +186,10 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
         if step is not None:
             session = int(best.samples.session_ids[step])
             time_s = float(best.samples.times_s[step])
-            recording = read_recording(split.validation.sessions[session].path)
+            recording = split.validation.recording(session)
             png = out / "anticipation_example.png"
             later = best.vocabulary.names[int(best.true_ids[step])]
-            save_snapshot(png, recording, time_s, force=True, predictions=session_predictions(best, split, session),
+            save_snapshot(png, recording, time_s, force=True, predictions=anticipation_predictions(best, split, session),
                           window_s=4.0, title=f"{best.name}: {split.validation.sessions[session].name}, "
                                               f"{later} {best.horizon_s:g} s later")
             written.append(png)

@@ -1,7 +1,7 @@
 """`hara demo`: simulate a dataset, train and evaluate recognizers, write results.json and a report.
 
 Per seed: :func:`hara.sim.simulate` writes the sessions, the thesis's protocol splits them
-(:func:`hara.evaluation.datasets.build_split`), each model is trained on the training part
+(:func:`hara.data.datasets.build_split`), each model is trained on the training part
 and evaluated on the validation part, raw and with HMM smoothing; then the trained models
 score the thesis's sampled futures one second ahead (:mod:`hara.evaluation.anticipation_report`:
 each model with the hand-made samplers, the first with the data-driven sampler, a direct
@@ -22,13 +22,14 @@ from typing import Any
 import numpy as np
 
 from hara import __version__
+from hara.data.datasets import build_split
 from hara.errors import HaraInputError
 from hara.evaluation.anticipation import AnticipationEvaluation
 from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
-from hara.evaluation.datasets import build_split
-from hara.evaluation.evaluate import Evaluation, evaluate, smoother_for
+from hara.evaluation.evaluate import Evaluation, evaluate
 from hara.evaluation.report import write_evaluation_report
 from hara.models.base import create
+from hara.recognition import smoother_for
 from hara.sim import simulated_dataset
 
 DEFAULT_MODELS: tuple[str, ...] = ("svm", "svm_nogaze", "hgb")

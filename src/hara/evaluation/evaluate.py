@@ -9,12 +9,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.evaluation.datasets import Dataset
-from hara.evaluation.metrics import FrameMetrics, SegmentMetrics, frame_metrics, segment_metrics
-from hara.evaluation.smoothing import HmmSmoother
+from hara.data.datasets import Dataset
+from hara.data.metrics import FrameMetrics, frame_metrics
+from hara.evaluation.metrics import SegmentMetrics, segment_metrics
 from hara.labels import LabelVocabulary
 from hara.models.base import Recognizer
 from hara.predictions import Predictions, Recognition
+from hara.recognition import label_scores
+from hara.smoothing import HmmSmoother
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -111,7 +113,12 @@ def evaluate(
     labels = len(model.vocabulary_)
     background = model.vocabulary_.background_id
     runs = validation.runs()
-    smoothed = None if smoother is None else smoother.smooth_runs(scores, runs, score_kind=model.score_kind)
+    smoothed = None
+    if smoother is not None:  # each stretch of consecutive samples decoded on its own, as recognize does
+        smoothed = predicted.copy()
+        for run in runs:
+            smoothed[run] = label_scores(validation.times_s[run], scores[run], score_kind=model.score_kind,
+                                         smoother=smoother).label_ids
     return Evaluation(
         model=model.name,
         vocabulary=model.vocabulary_,
@@ -132,13 +139,7 @@ def evaluate(
     )
 
 
-def smoother_for(train: Dataset, *, temperature: float = 1.0) -> HmmSmoother:
-    """An HMM smoother with the label transitions of the training samples."""
-    return HmmSmoother.from_runs([train.label_ids[r] for r in train.runs()], len(train.vocabulary),
-                                 temperature=temperature)
-
-
-def session_predictions(evaluation: Evaluation, validation: Dataset, session: int, *, smoothed: bool = False) -> Predictions:
+def recognition_predictions(evaluation: Evaluation, validation: Dataset, session: int, *, smoothed: bool = False) -> Predictions:
     """The predictions file content (``hara view --predictions``) of one session's validation samples."""
     rows = np.flatnonzero(validation.session_ids == session)
     rows = rows[np.argsort(validation.times_s[rows], kind="stable")]

@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hara.data.datasets import Dataset
+from hara.data.metrics import frame_metrics
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset
-from hara.evaluation.metrics import frame_metrics
+from hara.features.svm import SvmFeatures
 from hara.models.base import ProgressCallback, model_class
-from hara.models.inputs import SvmInputs
 from hara.models.kernels import ovo_pair_weights, ovr_shape, squared_distances
 
 FloatArray = NDArray[np.float64]
@@ -292,7 +292,7 @@ def grid_search(
     from hara.models.svm import SvmRecognizer
 
     cls = model_class(model)
-    if not issubclass(cls, SvmRecognizer) or cls.input_kind not in ("svm684", "svm432"):
+    if not issubclass(cls, SvmRecognizer) or cls.input_kind.name not in ("svm684", "svm432"):
         raise HaraInputError(f"The grid search tunes C and gamma of the one-vs-one SVM (svm, or svm_nogaze on the "
                              f"432 vector); {model!r} is not one.")
     if method not in METHODS:
@@ -303,8 +303,8 @@ def grid_search(
     if isinstance(folds, bool) or not isinstance(folds, int) or folds < 2:
         raise HaraInputError(f"The grid search needs a whole number of folds >= 2. Got {folds!r} instead.")
     inputs = dataset.inputs(cls.input_kind)
-    assert isinstance(inputs, SvmInputs)
-    x, y = inputs.values, dataset.label_ids
+    assert isinstance(inputs, SvmFeatures)
+    x, y = inputs.as_float32().values, dataset.label_ids
     counts = np.bincount(y)
     if counts[counts > 0].min() < folds or np.count_nonzero(counts) < 2:
         raise HaraInputError(f"{folds}-fold cross-validation needs at least {folds} samples of each of at least "

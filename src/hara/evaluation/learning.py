@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hara.data.datasets import Dataset
+from hara.data.metrics import frame_metrics
 from hara.errors import HaraInputError
-from hara.evaluation.datasets import Dataset
-from hara.evaluation.metrics import frame_metrics
 from hara.models.base import ProgressCallback, create
 
 #: Default subset sizes as fractions of the training samples.

@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from hara.evaluation.datasets import Dataset
+from hara.data.datasets import Dataset
+from hara.data.metrics import row_normalized
 from hara.evaluation.evaluate import Evaluation
-from hara.evaluation.metrics import OVERLAPS, row_normalized
+from hara.evaluation.metrics import OVERLAPS
 from hara.labels import LabelVocabulary
 
 if TYPE_CHECKING:

@@ -9,7 +9,6 @@ of the last second or so): every function takes a recording and *sample times*.
                                            distance, relative orientation, normal angle
 :func:`feature_changes`                    temporal changes (250/500/1000 ms, scaled to 2.5 s) of any of them
 :func:`svm_features`                       the 684 vector (432 with ``gaze=False``), mask and schema
-:func:`live_svm_features`                  the same for a live window's newest frame
 :func:`svm_schema`                         column names (``gaze1.props.movable``, ``lhand3.ref2.dist.d500``)
 :func:`sequence_inputs`                    raw per-step inputs of the LSTMs and the structural item groups
 :func:`object_heatmap`, :func:`plane_heatmap`  heatmaps over box faces
@@ -48,14 +47,14 @@ from hara.features.sequences import (
     sequence_inputs,
 )
 from hara.features.store import SessionFeatures, read_feature_file, session_features, write_feature_file
-from hara.features.svm import LIVE_WINDOW_S, SvmFeatures, live_svm_features, svm_features
+from hara.features.svm import SvmFeatures, svm_features
 
 __all__ = [
     "ANGLE_CHANGE_SCALE", "CHANGE_DURATION_S", "FACES", "FEATURE_VERSION", "HEATMAP_CELL_M", "LAGS_S",
-    "LIVE_WINDOW_S", "SEQUENCE_STEPS", "SEQUENCE_STEP_S", "FeatureSchema", "Heatmap", "ItemGroup",
+    "SEQUENCE_STEPS", "SEQUENCE_STEP_S", "FeatureSchema", "Heatmap", "ItemGroup",
     "ObjectFeatures", "PairFeatures", "SequenceInputs", "SessionFeatures", "SimpleInputs", "StructuralInputs",
     "SvmFeatures",
-    "feature_changes", "frame_indices_at", "lagged_frame_indices", "live_svm_features", "object_features",
+    "feature_changes", "frame_indices_at", "lagged_frame_indices", "object_features",
     "object_heatmap", "pair_features", "plane_coordinates", "plane_heatmap", "read_feature_file",
     "sequence_inputs", "session_features", "slot_names", "svm_features", "svm_schema", "temporal_changes",
     "uniform_sample_times", "write_feature_file",

@@ -23,7 +23,10 @@ identities. Call it per batch of sample times: the pair groups are large.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -147,6 +150,43 @@ class SequenceInputs:
     object_names: tuple[str, ...]
     joint_names: tuple[str, ...]
     pair_joints: tuple[int, ...]
+
+    #: Fields whose first axis is the sample axis.
+    ROW_FIELDS: ClassVar[tuple[str, ...]] = ("times_s", "step_times_s", "objects", "objects_valid", "joints",
+                                             "joints_valid", "gaze", "gaze_valid")
+
+    def __len__(self) -> int:
+        return int(self.times_s.size)
+
+    def take(self, rows: npt.ArrayLike) -> SequenceInputs:
+        """The samples ``rows`` (an integer index array or a boolean mask)."""
+        index = np.asarray(rows)
+        taken: dict[str, Any] = {name: getattr(self, name)[index] for name in self.ROW_FIELDS}
+        return dataclasses.replace(self, **taken)
+
+    @classmethod
+    def concat(cls, parts: Sequence[SequenceInputs]) -> SequenceInputs:
+        """The samples of several parts of one scene, one after the other.
+
+        Raises
+        ------
+        HaraInputError
+            When ``parts`` is empty, or the parts differ in objects, joints or steps.
+        """
+        if not parts:
+            raise HaraInputError("Cannot concatenate an empty list of sequence inputs.")
+        first = parts[0]
+        for part in parts[1:]:
+            if (part.object_names, part.joint_names, part.pair_joints) != (
+                    first.object_names, first.joint_names, first.pair_joints):
+                raise HaraInputError(f"Sequence inputs of the objects {list(part.object_names)} and joints "
+                                     f"{list(part.joint_names)} cannot follow those of {list(first.object_names)} "
+                                     f"and {list(first.joint_names)}.")
+            if part.step_times_s.shape[1:] != first.step_times_s.shape[1:]:
+                raise HaraInputError(f"Sequences of {part.step_times_s.shape[1]} steps cannot follow sequences of "
+                                     f"{first.step_times_s.shape[1]}.")
+        rows: dict[str, Any] = {name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.ROW_FIELDS}
+        return dataclasses.replace(first, **rows)
 
     def simple(self) -> SimpleInputs:
         """All items of a step concatenated: the simple LSTM's input."""

@@ -33,6 +33,7 @@ import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -63,11 +64,8 @@ class SessionFeatures:
         The session's name in a feature file (its file stem, made unique).
     source : str
         The session file's path as given.
-    times_s : ndarray, shape (S,)
-    values : ndarray of float32, shape (S, 684)
-    valid : ndarray of bool, shape (S, 684)
-    primaries : ndarray of int16, shape (S, 9)
-    references : ndarray of int16, shape (S, 9, 3)
+    features : SvmFeatures
+        The vectors (684 columns) at the sample times, with their masks and slots.
     label_ids : ndarray of int64, shape (S,)
     vocabulary : LabelVocabulary
     labeled : bool
@@ -76,26 +74,29 @@ class SessionFeatures:
 
     name: str
     source: str
-    times_s: NDArray[np.float64]
-    values: NDArray[np.float32]
-    valid: NDArray[np.bool_]
-    primaries: NDArray[np.int16]
-    references: NDArray[np.int16]
+    features: SvmFeatures
     label_ids: NDArray[np.int64]
     vocabulary: LabelVocabulary
     labeled: bool
 
-    def svm(self, *, gaze: bool = True) -> SvmFeatures:
-        """As :class:`SvmFeatures` (float64): the 684 vector, or the 432 vector with ``gaze=False``."""
-        features = SvmFeatures(
-            times_s=self.times_s,
-            values=self.values.astype(np.float64),
-            valid=self.valid,
-            schema=svm_schema(gaze=True),
-            primaries=self.primaries.astype(np.int64),
-            references=self.references.astype(np.int64),
-        )
-        return features if gaze else features.without_gaze()
+    @property
+    def times_s(self) -> NDArray[np.float64]:
+        """The sample times, seconds from the session start, shape (S,)."""
+        return self.features.times_s
+
+
+def _stored_slots(features: SvmFeatures) -> tuple[NDArray[np.int16], NDArray[np.int16]]:
+    """The primaries (S, 9) and references (S, 9, 3) as stored (int16, -1 empty)."""
+    samples = len(features)
+    primaries = features.primaries if features.primaries is not None else np.full((samples, 9), -1)
+    references = features.references if features.references is not None else np.full((samples, 9, 3), -1)
+    return primaries.astype(np.int16), references.astype(np.int16)
+
+
+def _features(times_s: NDArray[Any], values: NDArray[Any], valid: NDArray[Any], primaries: NDArray[Any],
+              references: NDArray[Any]) -> SvmFeatures:
+    return SvmFeatures(times_s=times_s, values=values, valid=valid, schema=svm_schema(gaze=True),
+                       primaries=primaries, references=references)
 
 
 def compute_session_features(path: str | Path, *, rate_hz: float = DEFAULT_RATE_HZ) -> SessionFeatures:
@@ -117,11 +118,7 @@ def compute_session_features(path: str | Path, *, rate_hz: float = DEFAULT_RATE_
     return SessionFeatures(
         name=path.stem,
         source=str(path),
-        times_s=times,
-        values=features.values.astype(np.float32),
-        valid=features.valid,
-        primaries=features.primaries.astype(np.int16),
-        references=features.references.astype(np.int16),
+        features=features,
         label_ids=np.asarray(label_ids, dtype=np.int64),
         vocabulary=vocabulary,
         labeled=labels is not None,
@@ -158,11 +155,8 @@ def _read_cache(entry: Path, key: dict[str, object], path: Path) -> SessionFeatu
             return SessionFeatures(
                 name=path.stem,
                 source=str(path),
-                times_s=data["times_s"],
-                values=data["values"],
-                valid=data["valid"],
-                primaries=data["primaries"],
-                references=data["references"],
+                features=_features(data["times_s"], data["values"], data["valid"], data["primaries"],
+                                   data["references"]),
                 label_ids=data["label_ids"],
                 vocabulary=LabelVocabulary(tuple(meta["label_names"]), meta["background"]),
                 labeled=bool(meta["labeled"]),
@@ -179,11 +173,13 @@ def _write_cache(entry: Path, key: dict[str, object], features: SessionFeatures)
     meta = {"label_names": list(features.vocabulary.names), "background": features.vocabulary.background,
             "labeled": features.labeled}
     temporary = entry.with_name(f".{entry.name}.{os.getpid()}.tmp")
+    vectors = features.features
+    primaries, references = _stored_slots(vectors)
     try:
         with temporary.open("wb") as file:
             np.savez(file, key=np.array(json.dumps(key)), meta=np.array(json.dumps(meta)),
-                     times_s=features.times_s, values=features.values, valid=features.valid,
-                     primaries=features.primaries, references=features.references, label_ids=features.label_ids)
+                     times_s=vectors.times_s, values=vectors.values, valid=vectors.valid,
+                     primaries=primaries, references=references, label_ids=features.label_ids)
         os.replace(temporary, entry)
     finally:
         if temporary.exists():
@@ -280,12 +276,13 @@ def write_feature_file(
                                     "background": session.vocabulary.background, "labeled": session.labeled})
                 # Compression needs chunks, and HDF5 cannot chunk an empty dataset.
                 packed = {"compression": "lzf"} if session.times_s.size else {}
+                primaries, references = _stored_slots(session.features)
                 group.create_dataset("times_s", data=session.times_s)
                 group.create_dataset("label_ids", data=session.label_ids.astype(np.int32))
-                group.create_dataset("primaries", data=session.primaries)
-                group.create_dataset("references", data=session.references)
-                group.create_dataset("svm684", data=session.values, **packed)
-                group.create_dataset("svm684_valid", data=session.valid, **packed)
+                group.create_dataset("primaries", data=primaries)
+                group.create_dataset("references", data=references)
+                group.create_dataset("svm684", data=session.features.values, **packed)
+                group.create_dataset("svm684_valid", data=session.features.valid, **packed)
         os.replace(temporary, path)
     finally:
         if temporary.exists():
@@ -322,11 +319,8 @@ def read_feature_file(path: str | Path) -> list[SessionFeatures]:
             sessions.append(SessionFeatures(
                 name=name,
                 source=str(group.attrs["source"]),
-                times_s=group["times_s"][:],
-                values=group["svm684"][:],
-                valid=group["svm684_valid"][:],
-                primaries=group["primaries"][:],
-                references=group["references"][:],
+                features=_features(group["times_s"][:], group["svm684"][:], group["svm684_valid"][:],
+                                   group["primaries"][:], group["references"][:]),
                 label_ids=group["label_ids"][:].astype(np.int64),
                 vocabulary=LabelVocabulary(tuple(json.loads(group.attrs["label_names"])),
                                            str(group.attrs["background"])),

@@ -20,14 +20,17 @@ At each sample time ``t`` (the frame at or before it):
 
 Missing values (NaN features, empty slots, frames before the start) are 0 in
 :attr:`SvmFeatures.values`, with False in the same place of :attr:`SvmFeatures.valid`.
-A live window and a whole recording share one code path: :func:`live_svm_features` is
-:func:`svm_features` at the window's newest frame time.
+A live window and a whole recording share one code path: a window that reaches back
+``max(LAGS_S)`` before a sample time (:mod:`hara.data.inputs`) gives that time the row the
+whole recording gives it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -57,8 +60,6 @@ from hara.recording import Recording
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: How much recent data :func:`live_svm_features` needs: the longest lag plus a margin, seconds.
-LIVE_WINDOW_S = 1.1
 #: Samples per vectorized block: bounds memory (some 10 MB of temporaries for 9 objects).
 DEFAULT_CHUNK_SAMPLES = 512
 #: Blocks of at most this many samples compute all pairs at every frame they read.
@@ -67,33 +68,118 @@ _ALL_PAIRS_MAX_SAMPLES = 16
 
 @dataclass(frozen=True)
 class SvmFeatures:
-    """SVM feature vectors at sample times.
+    """SVM feature vectors at sample times: the one representation of them, computed, cached or
+    read from a feature file, and the input of the SVM-vector models.
 
     Attributes
     ----------
     times_s : ndarray, shape (S,)
         The sample times, seconds from the session start.
-    values : ndarray, shape (S, D)
-        Features, 0 where missing; columns named by ``schema``.
+    values : ndarray of float64 or float32, shape (S, D)
+        Features, 0 where missing; columns named by ``schema``. :func:`svm_features` computes
+        float64; the models read float32 (``as_float32``), which the cache and feature files store.
     valid : ndarray of bool, shape (S, D)
         False where a value is missing.
     schema : FeatureSchema
-    primaries : ndarray of int64, shape (S, P)
+    primaries : ndarray of int64, shape (S, P), or None
         Scene index of the object in each primary slot (``schema``'s slot order), -1 for an
-        empty slot.
-    references : ndarray of int64, shape (S, P, 3)
+        empty slot; None when the vectors came without them (a matrix made in memory).
+    references : ndarray of int64, shape (S, P, 3), or None
         Scene index of each primary's reference objects, -1 where empty.
+
+    Raises
+    ------
+    HaraInputError
+        When the shapes disagree with each other or with the schema.
     """
 
     times_s: FloatArray
-    values: FloatArray
+    values: NDArray[np.floating[Any]]
     valid: NDArray[np.bool_]
     schema: FeatureSchema
-    primaries: IntArray
-    references: IntArray
+    primaries: IntArray | None = None
+    references: IntArray | None = None
+
+    def __post_init__(self) -> None:
+        times = np.asarray(self.times_s, dtype=np.float64)
+        values = np.asarray(self.values)
+        valid = np.asarray(self.valid, dtype=bool)
+        if times.ndim != 1 or values.shape != (times.size, len(self.schema)) or valid.shape != values.shape:
+            raise HaraInputError(
+                f"SVM features must have times (S,), values and valid (S, {len(self.schema)}) for the schema "
+                f"{self.schema.name!r}. Got {times.shape}, {values.shape} and {valid.shape} instead."
+            )
+        if values.dtype not in (np.float32, np.float64):
+            values = values.astype(np.float64)
+        object.__setattr__(self, "times_s", times)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "valid", valid)
+        for name in ("primaries", "references"):
+            slots = getattr(self, name)
+            if slots is not None:
+                slots = np.asarray(slots, dtype=np.int64)
+                if slots.shape[:1] != times.shape:
+                    raise HaraInputError(f"SVM features' {name} need one row per sample. Got {slots.shape} instead.")
+                object.__setattr__(self, name, slots)
+
+    @classmethod
+    def from_values(cls, values: npt.ArrayLike, *, gaze: bool = True, times_s: npt.ArrayLike | None = None) -> SvmFeatures:
+        """Vectors given as a matrix (S, 684) or (S, 432), every value valid; times default to 0..S-1 s."""
+        matrix = np.asarray(values, dtype=np.float32)
+        rows = matrix.shape[0] if matrix.ndim else 0
+        times = np.arange(rows, dtype=np.float64) if times_s is None else times_s
+        return cls(times_s=np.asarray(times, dtype=np.float64), values=matrix, valid=np.ones(matrix.shape, dtype=bool),
+                   schema=svm_schema(gaze=gaze))
 
     def __len__(self) -> int:
         return int(self.times_s.size)
+
+    def as_float32(self) -> SvmFeatures:
+        """The same vectors in float32, the precision the models read (no copy when they are already)."""
+        if self.values.dtype == np.float32:
+            return self
+        return dataclasses.replace(self, values=self.values.astype(np.float32))
+
+    @property
+    def kind(self) -> str:
+        """The input kind these vectors are: ``svm684`` or ``svm432`` (the schema's name)."""
+        return self.schema.name
+
+    def take(self, rows: npt.ArrayLike) -> SvmFeatures:
+        """The samples ``rows`` (an integer index array or a boolean mask)."""
+        index = np.asarray(rows)
+        return dataclasses.replace(
+            self,
+            times_s=self.times_s[index],
+            values=self.values[index],
+            valid=self.valid[index],
+            primaries=None if self.primaries is None else self.primaries[index],
+            references=None if self.references is None else self.references[index],
+        )
+
+    @classmethod
+    def concat(cls, parts: Sequence[SvmFeatures]) -> SvmFeatures:
+        """The samples of several parts of one schema, one after the other.
+
+        Raises
+        ------
+        HaraInputError
+            When ``parts`` is empty or the schemas differ.
+        """
+        if not parts:
+            raise HaraInputError("Cannot concatenate an empty list of SVM features.")
+        first = parts[0]
+        for part in parts[1:]:
+            first.schema.require_same(part.schema, source="the first SVM features")
+        slots = all(p.primaries is not None and p.references is not None for p in parts)
+        return cls(
+            times_s=np.concatenate([p.times_s for p in parts]),
+            values=np.concatenate([p.values for p in parts]),
+            valid=np.concatenate([p.valid for p in parts]),
+            schema=first.schema,
+            primaries=np.concatenate([p.primaries for p in parts]) if slots else None,  # type: ignore[misc]
+            references=np.concatenate([p.references for p in parts]) if slots else None,  # type: ignore[misc]
+        )
 
     def without_gaze(self) -> SvmFeatures:
         """The 432 vector: the hand slots without gaze distances (a column selection)."""
@@ -107,8 +193,8 @@ class SvmFeatures:
             values=self.values[:, columns],
             valid=self.valid[:, columns],
             schema=target,
-            primaries=self.primaries[:, slots:],
-            references=self.references[:, slots:],
+            primaries=None if self.primaries is None else self.primaries[:, slots:],
+            references=None if self.references is None else self.references[:, slots:],
         )
 
 
@@ -171,22 +257,6 @@ def svm_features(
         references=references,
     )
     return features if gaze else features.without_gaze()
-
-
-def live_svm_features(window: Recording, *, gaze: bool = True) -> SvmFeatures:
-    """The SVM vector of a live window's newest frame (one row).
-
-    The window should hold the last :data:`LIVE_WINDOW_S` seconds or more, so that the
-    1000 ms changes find their frame; it goes through :func:`svm_features` unchanged.
-
-    Raises
-    ------
-    HaraInputError
-        When the window has no frame.
-    """
-    if len(window) == 0:
-        raise HaraInputError("A live window needs at least one frame to compute features.")
-    return svm_features(window, window.times_s[-1:], gaze=gaze)
 
 
 # --------------------------------------------------------------------------------------

@@ -15,13 +15,14 @@ The layouts and options are documented in ``docs/importers.md``.
 from hara.importers.bodies import BodyMapping, load_body_mapping, mapping_from_dict
 from hara.importers.labels_table import import_labels
 from hara.importers.motive_csv import MotiveTake, import_motive_csv, read_motive_csv
-from hara.importers.pupil import ClockSync, import_pupil
+from hara.importers.pupil import import_pupil
 from hara.importers.pupil_export import PupilGaze, read_pupil_gaze_csv
 from hara.importers.pupil_raw import read_pldata, read_recording_gaze
 from hara.importers.report import Assumption, ImportReport, ImportResult
 from hara.importers.rosbag import BagMap, import_rosbag, load_bag_map
 from hara.importers.session import save_session
 from hara.importers.tables import import_pose_table
+from hara.timing import ClockSync
 
 __all__ = [
     "Assumption", "BagMap", "BodyMapping", "ClockSync", "ImportReport", "ImportResult", "MotiveTake", "PupilGaze",

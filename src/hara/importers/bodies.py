@@ -17,12 +17,12 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-import yaml
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.geometry import compose_quaternions, invert_quaternions, rotate_vectors
 from hara.scene import MOTIVE_UPPER_BODY_JOINTS, Scene, SceneObject, Skeleton
+from hara.yaml_file import line_of, read_yaml
 
 #: Full extent of the box that stands for a body of a generated scene, metres.
 GENERATED_BOX_SIZE_M = 0.05
@@ -200,29 +200,18 @@ def load_body_mapping(path: str | Path) -> BodyMapping:
         Naming the file and line of a malformed entry.
     """
     path = Path(path)
-    if not path.is_file():
-        raise HaraInputError(f"{path}: no such mapping file.")
-    text = path.read_text(encoding="utf-8")
-    try:
-        root = yaml.compose(text)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f", line {mark.line + 1}" if mark is not None else ""
-        raise HaraInputError(f"{path}{at}: not valid YAML ({getattr(exc, 'problem', exc)}).") from exc
+    data = read_yaml(path, what="mapping file")
     if not isinstance(data, Mapping) or not isinstance(data.get("bodies"), Mapping):
-        raise HaraInputError(f"{path}, line 1: a mapping file needs a 'bodies' mapping (body name or id -> target).")
+        raise HaraInputError(
+            f"{path}, line {line_of(data, 'bodies') or 1}: a mapping file needs a 'bodies' mapping "
+            "(body name or id -> target)."
+        )
+    bodies = data["bodies"]
     lines: dict[str, int] = {}
-    assert isinstance(root, yaml.MappingNode)
-    for key_node, value_node in root.value:
-        if key_node.value == "bodies" and isinstance(value_node, yaml.MappingNode):
-            for body_node, _ in value_node.value:
-                lines[str(body_node.value)] = body_node.start_mark.line + 1
     entries: dict[str, Target | None] = {}
-    for key, value in data["bodies"].items():
-        line = lines.get(str(key), 0)
-        where = f"{path}, line {line}"
-        entries[str(key)] = _parse_target(value, where)
+    for key, value in bodies.items():
+        lines[str(key)] = line_of(bodies, key) or 0
+        entries[str(key)] = _parse_target(value, f"{path}, line {lines[str(key)]}")
     return BodyMapping(entries, lines, str(path))
 
 

@@ -42,55 +42,11 @@ from hara.importers.pupil_raw import (
     read_recording_info,
 )
 from hara.importers.report import Assumption, ImportReport, ImportResult
-from hara.importers.session import poses_at_times
 from hara.recording import GazeStream, Recording
+from hara.timing import ClockSync, poses_at_times
 
 #: The headset pose is interpolated across gaps of at most this many frame periods.
 HEADSET_MAX_GAP_FRAMES = 3.0
-
-
-@dataclass(frozen=True)
-class ClockSync:
-    """How Pupil's clock maps to the session's: exactly one way must be given.
-
-    Attributes
-    ----------
-    offset_s : float, optional
-        ``session_time = pupil_time + offset_s``.
-    pupil_time_s, session_time_s : float, optional
-        One event seen on both clocks (give both, or ``annotation`` with ``session_time_s``).
-    annotation : str, optional
-        Label of a Pupil annotation that marks the event (``annotations.csv`` of an
-        export, or ``annotation.pldata`` of a recording).
-    wall_clock : bool
-        Use the recording's ``info.player.json`` (Pupil clock to Unix time) and the
-        session's ``start_time_unix``.
-    """
-
-    offset_s: float | None = None
-    pupil_time_s: float | None = None
-    session_time_s: float | None = None
-    annotation: str | None = None
-    wall_clock: bool = False
-
-    @classmethod
-    def parse(cls, text: str) -> ClockSync:
-        """A sync event from the CLI: ``PUPIL_TIME=SESSION_TIME`` or ``annotation:LABEL=SESSION_TIME``."""
-        left, sep, right = text.partition("=")
-        try:
-            session_time = float(right)
-        except ValueError:
-            session_time = float("nan")
-        if not sep or not np.isfinite(session_time):
-            raise HaraInputError(
-                f"A sync event is PUPIL_TIME=SESSION_TIME or annotation:LABEL=SESSION_TIME. Got {text!r} instead."
-            )
-        if left.startswith("annotation:"):
-            return cls(annotation=left.removeprefix("annotation:"), session_time_s=session_time)
-        try:
-            return cls(pupil_time_s=float(left), session_time_s=session_time)
-        except ValueError:
-            raise HaraInputError(f"The Pupil time of the sync event {text!r} is not a number.") from None
 
 
 @dataclass(frozen=True)

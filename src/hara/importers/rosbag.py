@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hara.errors import HaraInputError
 from hara.importers.bodies import (
@@ -46,9 +45,10 @@ from hara.importers.bodies import (
     normalize_quaternions,
 )
 from hara.importers.report import Assumption, ImportReport, ImportResult
-from hara.importers.session import poses_at_times
 from hara.recording import Recording
 from hara.scene import Scene
+from hara.timing import poses_at_times
+from hara.yaml_file import line_of, read_yaml
 
 #: Message types hara reads without being told the fields: (position, orientation, stamp).
 KNOWN_TYPES: Mapping[str, tuple[str, str, str | None]] = {
@@ -107,22 +107,6 @@ class BagMap:
     source: str = "<bag map>"
 
 
-def _line_index(text: str) -> dict[tuple[str, ...], int]:
-    """1-based line of every mapping key, by its path of keys."""
-    lines: dict[tuple[str, ...], int] = {}
-
-    def walk(node: yaml.Node, path: tuple[str, ...]) -> None:
-        if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                lines[(*path, str(key.value))] = key.start_mark.line + 1
-                walk(value, (*path, str(key.value)))
-
-    root = yaml.compose(text)
-    if root is not None:
-        walk(root, ())
-    return lines
-
-
 def _target(value: Any, where: str) -> Target:
     if isinstance(value, str) and value.strip():
         return Target("any", value.strip())
@@ -151,25 +135,17 @@ def load_bag_map(path: str | Path) -> BagMap:
         Naming the file and line of a malformed entry.
     """
     path = Path(path)
-    if not path.is_file():
-        raise HaraInputError(f"{path}: no such bag map file.")
-    text = path.read_text(encoding="utf-8")
-    try:
-        data = yaml.safe_load(text)
-        lines = _line_index(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f", line {mark.line + 1}" if mark is not None else ""
-        raise HaraInputError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)}).") from exc
+    data = read_yaml(path, what="bag map file")
     if not isinstance(data, Mapping) or not isinstance(data.get("topics"), Mapping) or not data["topics"]:
-        raise HaraInputError(f"{path}, line 1: a bag map needs 'topics' (topic -> scene object or joint).")
+        raise HaraInputError(f"{path}, line {line_of(data, 'topics') or 1}: a bag map needs 'topics' "
+                             "(topic -> scene object or joint).")
     for key in data:
         if key not in _MAP_KEYS:
-            raise HaraInputError(f"{path}, line {lines.get((key,), 1)}: unknown key {key!r}; allowed keys are "
+            raise HaraInputError(f"{path}, line {line_of(data, key) or 1}: unknown key {key!r}; allowed keys are "
                                  f"{', '.join(_MAP_KEYS)}.")
     topics: list[TopicSpec] = []
     for topic, value in data["topics"].items():
-        line = lines.get(("topics", str(topic)), 0)
+        line = line_of(data["topics"], topic) or 0
         where = f"{path}, line {line}"
         static = str(topic).rstrip("/").endswith("tf_static")
         if isinstance(value, Mapping) and "frames" in value:
@@ -179,7 +155,7 @@ def load_bag_map(path: str | Path) -> BagMap:
             parsed = {}
             frame_lines = {}
             for frame, frame_target in frames.items():
-                frame_line = lines.get(("topics", str(topic), "frames", str(frame)), line)
+                frame_line = line_of(frames, frame) or line
                 parsed[str(frame).lstrip("/")] = _target(frame_target, f"{path}, line {frame_line}")
                 frame_lines[str(frame).lstrip("/")] = frame_line
             topics.append(TopicSpec(str(topic), None, parsed, static=bool(value.get("static", static)), line=line,
@@ -203,13 +179,13 @@ def load_bag_map(path: str | Path) -> BagMap:
     for key, value, allowed in (("time", time, ("header", "log")), ("units", units, tuple(UNIT_SCALES_M)),
                                 ("up", up, ("z", "y"))):
         if value not in allowed:
-            raise HaraInputError(f"{path}, line {lines.get((key,), 1)}: '{key}' must be one of {', '.join(allowed)}. "
+            raise HaraInputError(f"{path}, line {line_of(data, key) or 1}: '{key}' must be one of {', '.join(allowed)}. "
                                  f"Got {value!r} instead.")
     rate = data.get("rate_hz")
     gap = data.get("max_gap_s")
     for key, number in (("rate_hz", rate), ("max_gap_s", gap)):
         if number is not None and (isinstance(number, bool) or not isinstance(number, (int, float)) or number <= 0):
-            raise HaraInputError(f"{path}, line {lines.get((key,), 1)}: '{key}' must be a positive number. "
+            raise HaraInputError(f"{path}, line {line_of(data, key) or 1}: '{key}' must be a positive number. "
                                  f"Got {number!r} instead.")
     return BagMap(tuple(topics), str(data.get("world_frame", "world")).lstrip("/"), time,
                   float(rate) if rate is not None else None, units, up, float(gap) if gap is not None else None,

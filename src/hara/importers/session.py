@@ -11,67 +11,8 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
-from hara.geometry import slerp_quaternions
 from hara.recording import Recording
 from hara.recording_file import write_recording
-
-
-def poses_at_times(
-    times_s: npt.ArrayLike,
-    poses: npt.ArrayLike,
-    query_times_s: npt.ArrayLike,
-    *,
-    max_gap_s: float,
-    snap_s: float = 1e-6,
-) -> NDArray[np.float64]:
-    """Interpolate pose tracks at other times (linear positions, slerp rotations).
-
-    A query time gets a pose when tracked samples lie on both sides of it no more than
-    ``max_gap_s`` apart, or one lies within ``snap_s`` of it (clock rounding); otherwise NaN.
-
-    Parameters
-    ----------
-    times_s : array_like, shape (T,)
-        Sample times, seconds, increasing.
-    poses : array_like, shape (T, B, 7)
-        Position and quaternion (x, y, z, w); NaN where not tracked.
-    query_times_s : array_like, shape (Q,)
-    max_gap_s : float
-        Largest gap between two samples that is interpolated across, seconds.
-    snap_s : float
-        A sample this close to a query time is taken as lying on it, seconds.
-
-    Returns
-    -------
-    ndarray, shape (Q, B, 7)
-    """
-    times = np.asarray(times_s, dtype=np.float64)
-    values = np.asarray(poses, dtype=np.float64)
-    query = np.asarray(query_times_s, dtype=np.float64)
-    out = np.full((query.size, values.shape[1], 7), np.nan)
-    for body in range(values.shape[1]):  # a handful of bodies; the frames are vectorized
-        tracked = np.isfinite(values[:, body]).all(axis=1)
-        sample_times, samples = times[tracked], values[tracked, body]
-        if sample_times.size == 0:
-            continue
-        after = np.searchsorted(sample_times, query, side="left")
-        after_c = np.clip(after, 0, sample_times.size - 1)
-        before_c = np.clip(after - 1, 0, sample_times.size - 1)
-        near_after = np.abs(sample_times[after_c] - query) <= snap_s
-        near_before = np.abs(sample_times[before_c] - query) <= snap_s
-        gap = sample_times[after_c] - sample_times[before_c]
-        valid = near_after | near_before | ((after > 0) & (after < sample_times.size) & (gap <= max_gap_s))
-        weight = np.clip((query - sample_times[before_c]) / np.where(gap > 0, gap, 1.0), 0, 1)
-        position = (1 - weight[:, None]) * samples[before_c, :3] + weight[:, None] * samples[after_c, :3]
-        rotation = slerp_quaternions(samples[before_c, 3:], samples[after_c, 3:], weight)
-        on_after = (near_after & ~near_before)[:, None]  # a sample on the query time is taken as it is
-        position = np.where(near_before[:, None], samples[before_c, :3],
-                            np.where(on_after, samples[after_c, :3], position))
-        rotation = np.where(near_before[:, None], samples[before_c, 3:],
-                            np.where(on_after, samples[after_c, 3:], rotation))
-        out[valid, body, :3] = position[valid]
-        out[valid, body, 3:] = rotation[valid]
-    return out
 
 
 def check_frame_times(times_s: npt.ArrayLike, *, source: str, first_line: int = 0) -> NDArray[np.float64]:

@@ -17,9 +17,9 @@ name                input kind   model
 >>> load_model("svm.hara-model").predict(val)   # doctest: +SKIP
 """
 
+from hara.data.inputs import InputSpec, ModelInputs
 from hara.models.base import (
     ModelState,
-    ProgressCallback,
     Recognizer,
     TrainingData,
     available,
@@ -32,21 +32,9 @@ from hara.models.base import (
     unavailable,
 )
 from hara.models.container import ModelFile, read_model_file, write_model_file
-from hara.models.inputs import (
-    INPUT_KINDS,
-    InputSpec,
-    ModelInputs,
-    SvmInputs,
-    concat_inputs,
-    input_count,
-    input_kind_of,
-    inputs_from_recording,
-    take_inputs,
-)
 
 __all__ = [
-    "INPUT_KINDS", "InputSpec", "ModelFile", "ModelInputs", "ModelState", "ProgressCallback", "Recognizer",
-    "SvmInputs", "TrainingData", "available", "concat_inputs", "create", "input_count", "input_kind_of",
-    "inputs_from_recording", "load_model", "model_class", "model_file_info", "predict_from_scores",
-    "read_model_file", "register", "take_inputs", "unavailable", "write_model_file",
+    "InputSpec", "ModelFile", "ModelInputs", "ModelState", "Recognizer", "TrainingData", "available", "create",
+    "load_model", "model_class", "model_file_info", "predict_from_scores", "read_model_file", "register",
+    "unavailable", "write_model_file",
 ]

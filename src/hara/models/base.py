@@ -1,4 +1,3 @@
-# Interface used by the LSTM recognizers (issue 7): keep it stable.
 """One interface for every recognizer, a registry of them, and their model files.
 
 A recognizer follows the scikit-learn estimator contract: ``__init__`` only stores its
@@ -7,8 +6,9 @@ keyword parameters (every parameter has a default and is an attribute of the sam
 returns ``self``. Around that:
 
 * :attr:`Recognizer.name` — the registry name (``svm``, ``lstm_simple``, ...);
-* :attr:`Recognizer.input_kind` — ``svm684``, ``svm432`` or ``sequence``
-  (see :mod:`hara.models.inputs`); the model reads ``dataset.inputs(input_kind)``;
+* :attr:`Recognizer.input_kind` — an :class:`~hara.data.inputs.InputKind` (``SVM684``,
+  ``SVM432`` or ``SEQUENCE``); the model reads ``dataset.inputs(input_kind)``, and
+  ``input_kind.reach_s`` says how much recent data a live window must hold;
 * :attr:`Recognizer.score_kind` — ``probability`` (rows sum to 1) or ``decision``;
 * :meth:`Recognizer.scores` — (S, L) per-class scores over the training vocabulary's L
   labels, higher = more likely; :meth:`Recognizer.predict` — (S,) label ids;
@@ -17,16 +17,19 @@ returns ``self``. Around that:
   description (feature schema and version) and the hara version.
 
 A subclass implements ``_fit``, ``_scores``, ``_get_state`` and ``_set_state`` and is
-registered with ``@register("name")``. Modules of this package register on import;
-:func:`create`, :func:`available` and :func:`load_model` import them when needed, and a
-module whose optional dependency is missing (torch, say) is reported, not fatal.
+registered with ``@register("name")``. The registry finds the models of this package by
+reading its modules' source for ``@register("...")`` (nothing to keep in a list, nothing
+imported to list them); :func:`create` and :func:`load_model` import a model's module when
+it is first asked for. A module declares the optional packages it needs in ``REQUIRES``;
+one whose packages are missing (torch, say) is reported, not fatal.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
+import importlib.util
 import inspect
-import pkgutil
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -37,22 +40,20 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from hara.data.datasets import ProgressCallback
+from hara.data.inputs import InputKind, InputSpec, ModelInputs
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.models.container import ModelFile, read_model_file, write_model_file
-from hara.models.inputs import INPUT_KINDS, InputSpec, ModelInputs, input_count
+from hara.predictions import SCORE_KINDS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-SCORE_KINDS: tuple[str, ...] = ("probability", "decision")
-
-#: ``progress(done, total)``: called as training advances (epochs, fits); ``total`` may change.
-ProgressCallback = Callable[[int, int], None]
 
 
 @runtime_checkable
 class TrainingData(Protocol):
-    """What :meth:`Recognizer.fit` reads: :class:`hara.evaluation.datasets.Dataset` is one."""
+    """What :meth:`Recognizer.fit` reads: :class:`hara.data.Dataset` is one."""
 
     @property
     def vocabulary(self) -> LabelVocabulary: ...
@@ -60,7 +61,7 @@ class TrainingData(Protocol):
     @property
     def label_ids(self) -> IntArray: ...
 
-    def inputs(self, kind: str) -> ModelInputs: ...
+    def inputs(self, kind: InputKind | str) -> ModelInputs: ...
 
     def __len__(self) -> int: ...
 
@@ -106,8 +107,8 @@ class Recognizer(ABC):
 
     #: Registry name, set by :func:`register`.
     name: ClassVar[str] = ""
-    #: One of :data:`hara.models.inputs.INPUT_KINDS`.
-    input_kind: ClassVar[str] = ""
+    #: What the model reads (see :mod:`hara.data.inputs`).
+    input_kind: ClassVar[InputKind]
     #: ``probability`` or ``decision``.
     score_kind: ClassVar[str] = "decision"
 
@@ -183,8 +184,8 @@ class Recognizer(ABC):
                 f"{vocabulary.names[int(present[0])]!r} ({labels.size} samples)."
             )
         inputs = dataset.inputs(self.input_kind)
-        if input_count(inputs) != labels.size:
-            raise HaraInputError(f"The training data has {labels.size} labels but {input_count(inputs)} input rows.")
+        if len(inputs) != labels.size:
+            raise HaraInputError(f"The training data has {labels.size} labels but {len(inputs)} input rows.")
         held_out: tuple[ModelInputs, IntArray] | None = None
         if validation is not None:
             if tuple(validation.vocabulary.names) != tuple(vocabulary.names):
@@ -254,7 +255,7 @@ class Recognizer(ABC):
             As :meth:`check_inputs`.
         """
         checked = self.check_inputs(inputs)
-        rows = input_count(checked)
+        rows = len(checked)
         labels = len(self.vocabulary_)
         if rows == 0:
             return np.zeros((0, labels))
@@ -360,23 +361,8 @@ def _jsonable_params(params: Mapping[str, Any], name: str) -> dict[str, Any]:
 # Registry
 
 _REGISTRY: dict[str, type[Recognizer]] = {}
-#: Where the built-in models live, so that asking for one imports only its module.
-_KNOWN_MODULES: dict[str, str] = {
-    "svm": "hara.models.svm",
-    "svm_nogaze": "hara.models.svm",
-    "svm_ovr": "hara.models.svm",
-    "svm_proba": "hara.models.svm",
-    "hgb": "hara.models.trees",
-    "lstm": "hara.models.lstm",
-    "lstm_improved": "hara.models.lstm",
-    "lstm_structural": "hara.models.lstm_structural",
-    "lstm_structural_improved": "hara.models.lstm_structural",
-}
-#: Modules of this package that define no models.
-_NOT_MODEL_MODULES = frozenset({"base", "container", "inputs", "kernels"})
-#: Modules that failed to import (a missing optional dependency), with the reason.
-_UNAVAILABLE: dict[str, str] = {}
-_discovered = False
+#: Modules that failed to import, with the reason.
+_FAILED: dict[str, str] = {}
 
 C = TypeVar("C", bound=type[Recognizer])
 
@@ -391,8 +377,9 @@ def register(name: str) -> Callable[[C], C]:
         score kind (programming errors, raised at import).
     """
     def decorate(cls: C) -> C:
-        if cls.input_kind not in INPUT_KINDS:
-            raise ValueError(f"{cls.__name__}.input_kind must be one of {INPUT_KINDS}, not {cls.input_kind!r}")
+        if not isinstance(getattr(cls, "input_kind", None), InputKind):
+            raise ValueError(f"{cls.__name__}.input_kind must be an InputKind (hara.data.inputs), "
+                             f"not {getattr(cls, 'input_kind', None)!r}")
         if cls.score_kind not in SCORE_KINDS:
             raise ValueError(f"{cls.__name__}.score_kind must be one of {SCORE_KINDS}, not {cls.score_kind!r}")
         existing = _REGISTRY.get(name)
@@ -404,46 +391,93 @@ def register(name: str) -> Callable[[C], C]:
     return decorate
 
 
-def _import(module: str) -> None:
-    try:
-        importlib.import_module(module)
-    except ImportError as exc:
-        _UNAVAILABLE[module] = str(exc)
+@dataclass(frozen=True)
+class _ModelModule:
+    """A module of this package that registers models, as read from its source."""
+
+    module: str
+    names: tuple[str, ...]
+    requires: tuple[str, ...]
+
+    def missing(self) -> tuple[str, ...]:
+        """Required packages that are not installed (found without importing them)."""
+        return tuple(r for r in self.requires if importlib.util.find_spec(r) is None)
 
 
-def _discover() -> None:
-    global _discovered
-    if _discovered:
+def _read_module(path: Path) -> _ModelModule | None:
+    """The names a module registers (``@register("...")`` decorators) and its ``REQUIRES``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    names: list[str] = []
+    requires: tuple[str, ...] = ()
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef):
+            for decorator in node.decorator_list:
+                if (isinstance(decorator, ast.Call) and isinstance(decorator.func, ast.Name)
+                        and decorator.func.id == "register" and decorator.args
+                        and isinstance(decorator.args[0], ast.Constant) and isinstance(decorator.args[0].value, str)):
+                    names.append(decorator.args[0].value)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(isinstance(t, ast.Name) and t.id == "REQUIRES" for t in targets) and node.value is not None:
+                requires = tuple(str(v) for v in ast.literal_eval(node.value))
+    if not names:
+        return None
+    return _ModelModule(f"{__package__}.{path.stem}", tuple(names), requires)
+
+
+_MODULES: list[_ModelModule] | None = None
+
+
+def _model_modules() -> list[_ModelModule]:
+    """The modules of this package that register models (read once)."""
+    global _MODULES
+    if _MODULES is None:
+        found = (_read_module(path) for path in sorted(Path(__file__).parent.glob("*.py"))
+                 if not path.name.startswith("_"))
+        _MODULES = [m for m in found if m is not None]
+    return _MODULES
+
+
+def _import(module: _ModelModule) -> None:
+    missing = module.missing()
+    if missing:
+        _FAILED[module.module] = f"needs {', '.join(missing)}, which is not installed"
         return
-    import hara.models as package
-
-    for info in pkgutil.iter_modules(package.__path__):
-        if not info.name.startswith("_") and info.name not in _NOT_MODEL_MODULES:
-            _import(f"hara.models.{info.name}")
-    _discovered = True
+    try:
+        importlib.import_module(module.module)
+    except ImportError as exc:
+        _FAILED[module.module] = str(exc)
 
 
 def _lookup(name: str) -> type[Recognizer]:
-    if name not in _REGISTRY and name in _KNOWN_MODULES:
-        _import(_KNOWN_MODULES[name])
     if name not in _REGISTRY:
-        _discover()
+        for module in _model_modules():
+            if name in module.names:
+                _import(module)
     if name not in _REGISTRY:
-        missing = "".join(f" ({module} could not be imported: {reason})" for module, reason in _UNAVAILABLE.items())
+        missing = "".join(f" ({module} could not be imported: {reason})" for module, reason in unavailable().items())
         raise HaraInputError(f"Unknown model {name!r}; the models are {', '.join(available())}.{missing}")
     return _REGISTRY[name]
 
 
 def available() -> tuple[str, ...]:
-    """Names of all models that can be created here (optional dependencies permitting), sorted."""
-    _discover()
-    return tuple(sorted(_REGISTRY))
+    """Names of all models that can be created here (optional dependencies permitting), sorted.
+
+    Nothing is imported to answer: the names come from the modules' source and the
+    registry, and a module's required packages are looked for, not loaded.
+    """
+    names = set(_REGISTRY)
+    for module in _model_modules():
+        if not module.missing() and module.module not in _FAILED:
+            names.update(module.names)
+    return tuple(sorted(names))
 
 
 def unavailable() -> dict[str, str]:
-    """Model modules that could not be imported, with the reason (e.g. torch is not installed)."""
-    _discover()
-    return dict(_UNAVAILABLE)
+    """Model modules that cannot be imported here, with the reason (e.g. torch is not installed)."""
+    out = {m.module: f"needs {', '.join(m.missing())}, which is not installed" for m in _model_modules() if m.missing()}
+    out.update(_FAILED)
+    return out
 
 
 def model_class(name: str) -> type[Recognizer]:
@@ -505,8 +539,8 @@ def load_model(path: str | Path) -> Recognizer:
         raise HaraInputError(f"{path}: {exc}") from exc
     except (KeyError, TypeError, ValueError) as exc:
         raise HaraInputError(f"{path}: the model file's config is incomplete or malformed ({exc!r}).") from exc
-    if spec.kind != cls.input_kind:
-        raise HaraInputError(f"{path}: the model {name!r} reads {cls.input_kind!r} inputs, but the file says "
+    if spec.kind != cls.input_kind.name:
+        raise HaraInputError(f"{path}: the model {name!r} reads {cls.input_kind.name!r} inputs, but the file says "
                              f"{spec.kind!r}.")
     from hara.features import FEATURE_VERSION
 

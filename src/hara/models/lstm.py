@@ -34,10 +34,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from hara.data.inputs import SEQUENCE, InputKind, ModelInputs
 from hara.errors import HaraInputError
 from hara.features.sequences import SequenceInputs
 from hara.models.base import FloatArray, IntArray, ModelState, ProgressCallback, Recognizer, register
-from hara.models.inputs import ModelInputs
 from hara.models.lstm_inputs import (
     ItemEncoder,
     keras_dense_init,
@@ -61,6 +61,9 @@ from hara.models.torch_training import (
 )
 from hara.scene import default_scene
 
+#: Optional packages this module needs (read by the model registry without importing it).
+REQUIRES = ("torch",)
+
 STOP_ON: tuple[str, ...] = ("holdout", "validation")
 
 
@@ -69,7 +72,7 @@ class StackedLstmClassifier(nn.Module):
 
     ``forward(batch)`` reads ``batch["sequences"]`` of shape (B, T, D) and returns logits
     (B, classes) (softmax is part of the loss). This is the whole simple model on any
-    sequences, e.g. the synthetic trajectories of :mod:`hara.models.lstm_sanity`.
+    sequences, e.g. the synthetic trajectories of :mod:`hara.sim.sanity`.
     """
 
     def __init__(self, input_size: int, classes: int, *, hidden: int = 32, layers: int = 3,
@@ -190,7 +193,7 @@ class TorchSequenceRecognizer(Recognizer):
         Overrides the configuration's CPU thread count (results repeat for one count).
     """
 
-    input_kind: ClassVar[str] = "sequence"
+    input_kind: ClassVar[InputKind] = SEQUENCE
     score_kind: ClassVar[str] = "probability"
     default_config: ClassVar[str] = "thesis"
 

@@ -37,6 +37,9 @@ from hara.models.lstm_inputs import (
     pose_relations,
 )
 
+#: Optional packages this module needs (read by the model registry without importing it).
+REQUIRES = ("torch",)
+
 #: The item types in the order of their concatenation, and their LSTM units (the thesis's).
 ITEM_TYPES: tuple[str, ...] = ("objects", "joints", "gaze", "object_object", "object_joint", "joint_joint")
 THESIS_UNITS: dict[str, int] = {"objects": 8, "joints": 8, "gaze": 8,

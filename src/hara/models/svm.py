@@ -31,10 +31,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hara.data.inputs import SVM432, SVM684, ModelInputs
 from hara.errors import HaraInputError
+from hara.features.svm import SvmFeatures
 from hara.models.base import ModelState, ProgressCallback, Recognizer, register
 from hara.models.container import require_arrays
-from hara.models.inputs import ModelInputs, SvmInputs
 from hara.models.kernels import KernelExpansion, ovo_pair_weights, ovr_shape
 
 FloatArray = NDArray[np.float64]
@@ -129,7 +130,7 @@ class _OvoScores:
 class _SvmBase(Recognizer):
     """Parameters and checks shared by the SVM recognizers."""
 
-    input_kind = "svm684"
+    input_kind = SVM684
 
     def __init__(self, *, C: float = DEFAULT_C, gamma: float = DEFAULT_GAMMA, class_weight: str | None = "balanced",
                  tol: float = 1e-3, cache_size_mb: float = 1000.0, max_iter: int = -1, solver: str = "libsvm",
@@ -168,8 +169,8 @@ class _SvmBase(Recognizer):
 
     @staticmethod
     def _values(inputs: ModelInputs) -> NDArray[np.float32]:
-        assert isinstance(inputs, SvmInputs)
-        return inputs.values
+        assert isinstance(inputs, SvmFeatures)
+        return inputs.as_float32().values
 
     @property
     def _features(self) -> int:
@@ -232,7 +233,7 @@ class SvmRecognizer(_SvmBase):
 class SvmNoGazeRecognizer(SvmRecognizer):
     """``svm`` on the 432 vector without gaze (the thesis's ``SVM without gaze``)."""
 
-    input_kind = "svm432"
+    input_kind = SVM432
 
 
 @register("svm_ovr")

@@ -71,6 +71,7 @@ from numpy.typing import NDArray
 from torch import nn
 from tqdm.auto import tqdm
 
+from hara.data.metrics import frame_metrics
 from hara.errors import HaraInputError
 
 Batch = dict[str, torch.Tensor]
@@ -410,8 +411,7 @@ def predict_logits(network: nn.Module, inputs: Mapping[str, torch.Tensor], *, ba
 
 def macro_f1_score(truth: torch.Tensor, predicted: torch.Tensor, classes: int) -> float:
     """Mean F1 over the classes that occur in ``truth`` or ``predicted`` (0 for none): the
-    macro F1 of :func:`hara.evaluation.metrics.frame_metrics` on int64 label index tensors."""
-    from hara.evaluation.metrics import frame_metrics
+    macro F1 of :func:`hara.data.metrics.frame_metrics` on int64 label index tensors."""
 
     return frame_metrics(truth.reshape(-1).cpu().numpy(), predicted.reshape(-1).cpu().numpy(), classes).macro_f1
 

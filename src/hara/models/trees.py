@@ -16,10 +16,11 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from hara.data.inputs import SVM684, ModelInputs
 from hara.errors import HaraInputError
+from hara.features.svm import SvmFeatures
 from hara.models.base import ModelState, ProgressCallback, Recognizer, register
 from hara.models.container import require_arrays
-from hara.models.inputs import ModelInputs, SvmInputs
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -100,7 +101,7 @@ class HgbRecognizer(Recognizer):
         8 s against 59 s); on an idle machine more threads help somewhat.
     """
 
-    input_kind = "svm684"
+    input_kind = SVM684
     score_kind = "probability"
 
     def __init__(self, *, max_iter: int = 100, learning_rate: float = 0.1, max_leaf_nodes: int = 31,
@@ -143,7 +144,7 @@ class HgbRecognizer(Recognizer):
         from sklearn.ensemble import HistGradientBoostingClassifier
         from threadpoolctl import threadpool_limits
 
-        assert isinstance(inputs, SvmInputs)
+        assert isinstance(inputs, SvmFeatures)
         if progress is not None:
             progress(0, 1)
         with threadpool_limits(self.threads, user_api="openmp"):
@@ -152,7 +153,7 @@ class HgbRecognizer(Recognizer):
                 min_samples_leaf=self.min_samples_leaf, l2_regularization=self.l2_regularization,
                 max_features=self.max_features, class_weight=self.class_weight, early_stopping=False,
                 random_state=self.random_state,
-            ).fit(inputs.values, label_ids)
+            ).fit(inputs.as_float32().values, label_ids)
         self._restore(_tree_arrays(estimator), source=self.name)
         if progress is not None:
             progress(1, 1)
@@ -191,8 +192,8 @@ class HgbRecognizer(Recognizer):
         self.n_trees_ = int(roots.size)
 
     def _scores(self, inputs: ModelInputs) -> FloatArray:
-        assert isinstance(inputs, SvmInputs)
-        raw = tree_raw_predictions(inputs.values, self._nodes, self._roots, self._tree_class, self._baseline)
+        assert isinstance(inputs, SvmFeatures)
+        raw = tree_raw_predictions(inputs.as_float32().values, self._nodes, self._roots, self._tree_class, self._baseline)
         if self.classes_.size == 2:  # one tree per iteration: the log-odds of the second class
             positive = 1.0 / (1.0 + np.exp(-raw[:, 1]))
             return np.stack([1.0 - positive, positive], axis=1)

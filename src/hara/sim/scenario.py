@@ -26,10 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from hara.errors import HaraInputError
 from hara.scene import Scene, default_scene, load_scene, parse_scene
+from hara.yaml_file import at_line, read_yaml
 
 
 def _number(default: float, *, low: float | None = 0.0, high: float | None = None, above: bool = False) -> Any:
@@ -325,17 +324,12 @@ def load_scenario(path: str | Path) -> Scenario:
     Raises
     ------
     HaraInputError
-        When the file is missing or not YAML, or a key or value is not allowed; the message
-        names the file, the key and the allowed keys or values.
+        When the file is missing or not YAML (see :func:`hara.yaml_file.read_yaml`), or a key
+        or value is not allowed; the message names the file, the line, the key and the
+        allowed keys or values.
     """
     path = Path(path)
-    if not path.is_file():
-        raise HaraInputError(f"{path}: no such scenario file.")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise HaraInputError(f"{path}: not a valid YAML scenario file ({first_line}).") from exc
+    data = read_yaml(path, what="scenario file")
     return parse_scenario(data if data is not None else {}, source=path.name, folder=path.parent)
 
 
@@ -355,29 +349,36 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", folder: Path | None
     HaraInputError
     """
     if not isinstance(data, Mapping):
-        raise HaraInputError(f"{source}: a scenario file must be a mapping; allowed keys are {', '.join(_TOP_KEYS)}.")
+        raise HaraInputError(
+            f"{at_line(source, data)}: a scenario file must be a mapping; allowed keys are {', '.join(_TOP_KEYS)}."
+        )
     _check_keys(data, _TOP_KEYS, source, "the scenario")
     values: dict[str, Any] = {}
     if "name" in data:
         if not isinstance(data["name"], str) or not data["name"].strip():
-            raise HaraInputError(f"{source}: 'name' must be a non-empty string. Got {data['name']!r} instead.")
+            raise HaraInputError(
+                f"{at_line(source, data, 'name')}: 'name' must be a non-empty string. Got {data['name']!r} instead."
+            )
         values["name"] = data["name"]
     else:
         values["name"] = Path(source).stem if source != "<scenario>" else "scenario"
-    scene = _parse_scene_entry(data.get("scene"), source, folder) if "scene" in data else default_scene()
+    if "scene" in data:
+        scene = _parse_scene_entry(data["scene"], source, folder, at_line(source, data, "scene"))
+    else:
+        scene = default_scene()
     values["scene"] = scene
     for key, cls in _SECTIONS.items():
         if key in data:
-            values[key] = _parse_section(data[key], cls, source, key)
+            values[key] = _parse_section(data[key], cls, source, key, at_line(source, data, key))
     for key in ("annotator_jitter_s", "frame_rate_hz"):
         if key in data:
             spec = {f.name: f for f in dataclasses.fields(Scenario)}[key]
-            values[key] = _parse_value(data[key], spec, source, key)
+            values[key] = _parse_value(data[key], spec, at_line(source, data, key), key)
     if "actors" in data:
-        values["actors"] = _parse_actors(data["actors"], source)
+        values["actors"] = _parse_actors(data["actors"], source, at_line(source, data, "actors"))
     layout = dict(_thesis_layout())
     if "layout" in data:
-        layout.update(_parse_layout(data["layout"], scene, source))
+        layout.update(_parse_layout(data["layout"], scene, source, at_line(source, data, "layout")))
     values["layout"] = {name: place for name, place in layout.items() if name in scene.object_names}
     scenario = Scenario(**values)
     _check_scenario(scenario, source)
@@ -387,17 +388,23 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", folder: Path | None
 def _check_keys(entry: Mapping[Any, Any], allowed: tuple[str, ...], source: str, where: str) -> None:
     for key in entry:
         if key not in allowed:
-            raise HaraInputError(f"{source}: unknown key {key!r} in {where}; allowed keys are {', '.join(allowed)}.")
+            raise HaraInputError(
+                f"{at_line(source, entry, key)}: unknown key {key!r} in {where}; allowed keys are {', '.join(allowed)}."
+            )
 
 
-def _parse_section(raw: Any, cls: type, source: str, section: str) -> Any:
+def _parse_section(raw: Any, cls: type, source: str, section: str, at: str) -> Any:
+    """One section; ``at`` is ``source`` with the line of the section's key, for messages."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     if not isinstance(raw, Mapping):
         raise HaraInputError(
-            f"{source}: {section!r} must be a mapping with the keys {', '.join(fields)}. Got {raw!r} instead."
+            f"{at}: {section!r} must be a mapping with the keys {', '.join(fields)}. Got {raw!r} instead."
         )
     _check_keys(raw, tuple(fields), source, repr(section))
-    values = {key: _parse_value(value, fields[key], source, f"{section}.{key}") for key, value in raw.items()}
+    values = {
+        key: _parse_value(value, fields[key], at_line(source, raw, key), f"{section}.{key}")
+        for key, value in raw.items()
+    }
     return cls(**values)
 
 
@@ -451,42 +458,45 @@ def _parse_value(value: Any, spec: dataclasses.Field[Any], source: str, key: str
     return value
 
 
-def _parse_scene_entry(raw: Any, source: str, folder: Path | None) -> Scene:
+def _parse_scene_entry(raw: Any, source: str, folder: Path | None, at: str) -> Scene:
     if isinstance(raw, str):
         scene_path = Path(raw)
         if not scene_path.is_absolute():
             scene_path = (folder or Path.cwd()) / scene_path
         if not scene_path.is_file():
-            raise HaraInputError(f"{source}: 'scene' names {raw!r}, which is not a file (looked for {scene_path}).")
+            raise HaraInputError(f"{at}: 'scene' names {raw!r}, which is not a file (looked for {scene_path}).")
         return load_scene(scene_path)
     if isinstance(raw, Mapping):
         return parse_scene(raw, source=f"{source} (embedded scene)")
     raise HaraInputError(
-        f"{source}: 'scene' must be a scene file path (relative to the scenario) or an embedded scene mapping. "
+        f"{at}: 'scene' must be a scene file path (relative to the scenario) or an embedded scene mapping. "
         f"Got {raw!r} instead."
     )
 
 
-def _parse_actors(raw: Any, source: str) -> tuple[ActorSpec, ...]:
+def _parse_actors(raw: Any, source: str, at: str) -> tuple[ActorSpec, ...]:
     fields = {f.name: f for f in dataclasses.fields(ActorSpec)}
     if not isinstance(raw, list) or not raw:
         raise HaraInputError(
-            f"{source}: 'actors' must be a list of at least one actor (mappings with {', '.join(fields)})."
+            f"{at}: 'actors' must be a list of at least one actor (mappings with {', '.join(fields)})."
         )
     actors = []
     for number, entry in enumerate(raw, start=1):
         where = f"actor {number}"
         if not isinstance(entry, Mapping):
-            raise HaraInputError(f"{source}: {where} must be a mapping with the keys {', '.join(fields)}.")
+            raise HaraInputError(
+                f"{at_line(source, raw, number - 1)}: {where} must be a mapping with the keys {', '.join(fields)}."
+            )
         _check_keys(entry, tuple(fields), source, where)
         values = {
-            key: _parse_value(value, fields[key], source, f"actors[{number - 1}].{key}") for key, value in entry.items()
+            key: _parse_value(value, fields[key], at_line(source, entry, key), f"actors[{number - 1}].{key}")
+            for key, value in entry.items()
         }
         values.setdefault("name", f"actor{number}")
         actors.append(ActorSpec(**values))
     names = [a.name for a in actors]
     if len(set(names)) != len(names):
-        raise HaraInputError(f"{source}: actor names must be unique. Got {names} instead.")
+        raise HaraInputError(f"{at}: actor names must be unique. Got {names} instead.")
     return tuple(actors)
 
 
@@ -494,20 +504,22 @@ def _static_planes(scene: Scene) -> list[str]:
     return [o.name for o in scene.objects if o.has("plane") and not o.has("movable")]
 
 
-def _parse_layout(raw: Any, scene: Scene, source: str) -> dict[str, TablePlacement]:
+def _parse_layout(raw: Any, scene: Scene, source: str, at: str) -> dict[str, TablePlacement]:
     allowed = _static_planes(scene)
     if not isinstance(raw, Mapping):
-        raise HaraInputError(f"{source}: 'layout' must map static planes ({', '.join(allowed)}) to placements.")
+        raise HaraInputError(f"{at}: 'layout' must map static planes ({', '.join(allowed)}) to placements.")
     fields = {f.name: f for f in dataclasses.fields(TablePlacement)}
     layout = {}
     for name, entry in raw.items():
         if name not in allowed:
             raise HaraInputError(
-                f"{source}: unknown key {name!r} in 'layout'; allowed keys are the static planes "
+                f"{at_line(source, raw, name)}: unknown key {name!r} in 'layout'; allowed keys are the static planes "
                 f"of the scene: {', '.join(allowed)}."
             )
         if not isinstance(entry, Mapping):
-            raise HaraInputError(f"{source}: 'layout.{name}' must be a mapping with the keys {', '.join(fields)}.")
+            raise HaraInputError(
+                f"{at_line(source, raw, name)}: 'layout.{name}' must be a mapping with the keys {', '.join(fields)}."
+            )
         _check_keys(entry, tuple(fields), source, f"'layout.{name}'")
         values: dict[str, Any] = {}
         for key, value in entry.items():
@@ -515,12 +527,12 @@ def _parse_layout(raw: Any, scene: Scene, source: str) -> dict[str, TablePlaceme
                 ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_number(v) for v in value)
                 if not ok:
                     raise HaraInputError(
-                        f"{source}: 'layout.{name}.position' must be two numbers [x, y] in metres. "
+                        f"{at_line(source, entry, key)}: 'layout.{name}.position' must be two numbers [x, y] in metres. "
                         f"Got {value!r} instead."
                     )
                 values[key] = (float(value[0]), float(value[1]))
             else:
-                values[key] = _parse_value(value, fields[key], source, f"layout.{name}.{key}")
+                values[key] = _parse_value(value, fields[key], at_line(source, entry, key), f"layout.{name}.{key}")
         layout[str(name)] = TablePlacement(**values)
     return layout
 

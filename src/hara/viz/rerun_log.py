@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
-from hara.predictions import EMPTY_SLOT, Anticipation, Predictions, Recognition
+from hara.predictions import EMPTY_SLOT, AnticipationSeries, Predictions, Recognition
 from hara.recording import Recording
 from hara.scene import Scene, SceneObject
 from hara.viz.colors import GAZE_COLOR, SKELETON_COLOR, heat_colors, rgba_u8
@@ -305,7 +305,7 @@ class SessionLogger:
             "labels/predicted", recognition.times_s, recognition.label_ids, self._last_predicted_label
         )
 
-    def _log_anticipation(self, anticipation: Anticipation) -> None:
+    def _log_anticipation(self, anticipation: AnticipationSeries) -> None:
         for rank in range(self._anticipation_ranks_logged, anticipation.top_k):
             radius = ANTICIPATION_RADIUS_M[min(rank, len(ANTICIPATION_RADIUS_M) - 1)]
             self._log(anticipation_path(rank), rr.LineStrips3D.from_fields(radii=radius), static=True)

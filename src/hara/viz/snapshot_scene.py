@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from hara.geometry import box_corners
 from hara.labels import LabelVocabulary
-from hara.predictions import EMPTY_SLOT, Anticipation
+from hara.predictions import EMPTY_SLOT, AnticipationSeries
 from hara.recording import Recording, align_gaze
 from hara.viz.colors import GAZE_COLOR
 from hara.viz.shapes import (
@@ -80,7 +80,7 @@ def trail_paths(recording: Recording, frame: int, trail_s: float, hand_color: tu
     return paths
 
 
-def anticipated_paths(anticipation: Anticipation | None, time_s: float, vocabulary: LabelVocabulary) -> list[Path3D]:
+def anticipated_paths(anticipation: AnticipationSeries | None, time_s: float, vocabulary: LabelVocabulary) -> list[Path3D]:
     """The trajectories of the latest anticipation at or before ``time_s``, best first."""
     if anticipation is None:
         return []
