@@ -163,7 +163,7 @@ class RecordingWriter:
         objects = np.asarray(object_poses, dtype=np.float64).reshape(times.size, n_objects, 7)
         joints = np.asarray(joint_poses, dtype=np.float64).reshape(times.size, n_joints, 7)
         self._frames.append((times, objects, joints))
-        self._maybe_flush()
+        self.flush_if_due()
 
     def append_gaze(
         self,
@@ -189,9 +189,12 @@ class RecordingWriter:
                 np.atleast_1d(np.asarray(confidence, dtype=np.float64)),
             )
         )
-        self._maybe_flush()
+        self.flush_if_due()
 
-    def _maybe_flush(self) -> None:
+    def flush_if_due(self) -> None:
+        """Flush when the buffer spans ``flush_interval_s`` of recording time or that much wall-clock
+        time has passed since the last flush. A live recorder calls it on a timer, so that a stream
+        that stalls (no more appends) is flushed all the same."""
         buffered_span = 0.0
         if self._frames:
             buffered_span = float(self._frames[-1][0][-1] - self._frames[0][0][0])
