@@ -116,7 +116,8 @@ BASE = {"", "errors", "geometry", "scene", "labels", "recording", "recording_fil
 ALLOWED: dict[str, set[str]] = {
     "geometry": set(),
     **{part: BASE for part in BASE - {"geometry"}},
-    "sim": BASE, "importers": BASE, "exporters": BASE, "capture": BASE,
+    "sim": BASE, "importers": BASE, "exporters": BASE,
+    "capture": BASE | {"importers"},  # Pupil's camera-frame gaze reaches the world as the importer takes it
     "features": BASE,
     "data": BASE | {"features"},
     "models": BASE | {"features", "data"},

@@ -46,12 +46,16 @@ class RecordingInfo:
     gaze_valid_fraction: float
     labels: dict[str, LabelStatistics]
     source: str
+    gap_count: int = 0
+    gap_total_s: float = 0.0
+    gap_longest_s: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         return {
             "duration_s": self.duration_s,
             "frames": self.frames,
             "frame_rate_hz": self.frame_rate_hz,
+            "gaps": {"count": self.gap_count, "total_s": self.gap_total_s, "longest_s": self.gap_longest_s},
             "source": self.source,
             "objects": {name: {"tracked_fraction": value} for name, value in self.objects.items()},
             "joints": {name: {"tracked_fraction": value} for name, value in self.joints.items()},
@@ -87,10 +91,22 @@ def label_statistics(segments: Segments) -> dict[str, LabelStatistics]:
     return table
 
 
+#: Frames farther apart than this many frame periods leave a gap (a stream that stopped).
+GAP_FRAME_PERIODS = 3.0
+
+
 def recording_info(recording: Recording) -> RecordingInfo:
-    """Summarize a recording for ``hara info``."""
-    objects = recording.object_tracked_fraction()
-    joints = recording.joint_tracked_fraction()
+    """Summarize a recording for ``hara info``.
+
+    The tracked fractions are of the session's time: a gap without frames (a stream that
+    stopped, a device restarted) counts as untracked, so it shows instead of vanishing.
+    """
+    steps = np.diff(recording.times_s)
+    period = recording.frame_period_s
+    gaps = steps[steps > GAP_FRAME_PERIODS * period] - period if steps.size else steps
+    covered = 1.0 - float(gaps.sum()) / recording.duration_s if len(recording) and recording.duration_s > 0 else 1.0
+    objects = recording.object_tracked_fraction() * covered
+    joints = recording.joint_tracked_fraction() * covered
     aligned = recording.aligned_gaze
     gaze_valid = float(aligned.valid.mean()) if len(recording) else 0.0
     labels = label_statistics(recording.labels) if recording.labels is not None else {}
@@ -104,6 +120,9 @@ def recording_info(recording: Recording) -> RecordingInfo:
         gaze_valid_fraction=gaze_valid,
         labels=labels,
         source=recording.source,
+        gap_count=int(gaps.size),
+        gap_total_s=float(gaps.sum()),
+        gap_longest_s=float(gaps.max()) if gaps.size else 0.0,
     )
 
 
@@ -115,6 +134,11 @@ def format_info(info: RecordingInfo, *, title: str) -> str:
         f"  duration        {info.duration_s:.1f} s ({info.duration_s / 60:.1f} min)",
         f"  frames          {info.frames} at {info.frame_rate_hz:.1f} Hz",
         f"  gaze            {info.gaze_samples} samples, {100 * info.gaze_valid_fraction:.1f} % of frames valid",
+    ]
+    if info.gap_count:
+        lines.append(f"  gaps            {info.gap_count} without frames, {info.gap_total_s:.1f} s in all "
+                     f"(longest {info.gap_longest_s:.1f} s), counted as untracked")
+    lines += [
         "",
         "  tracked fraction of frames",
     ]

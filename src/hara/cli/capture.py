@@ -1,0 +1,334 @@
+"""`hara serve` (stand-in Motive and Pupil Capture) and `hara record` (live capture to a session file)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import click
+
+from hara.cli.app import app
+from hara.errors import HaraInputError
+
+#: Minutes of the simulated session that `hara serve --simulate` plays in a loop.
+SIMULATED_LOOP_MINUTES = 5.0
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An event set by Ctrl-C or SIGTERM, so that a loop stops cleanly (the handlers are restored after)."""
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def say(text: str) -> None:
+    click.echo(f"hara: {text}", err=True)
+
+
+def status_printer() -> Callable[[str], None]:
+    """Print a status line: rewritten in place on a terminal, one line per call otherwise."""
+    tty = sys.stderr.isatty()
+
+    def show(line: str) -> None:
+        click.echo(f"\r{line[:150]:<150}" if tty else line, err=True, nl=not tty)
+
+    return show
+
+
+def _parse_version(text: str) -> tuple[int, int]:
+    try:
+        major, minor = (int(part) for part in text.split("."))
+    except ValueError:
+        raise HaraInputError(f"A NatNet version is MAJOR.MINOR, e.g. 4.1. Got {text!r} instead.") from None
+    return major, minor
+
+
+def _served_recording(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float,
+                      seed: int) -> Any:
+    from hara.recording_file import read_recording
+
+    if (from_path is None) == (not simulate):
+        raise HaraInputError("Say what to stream: --from SESSION.h5 or --simulate (one of them).")
+    if from_path is not None:
+        recording = read_recording(from_path)
+        if len(recording) < 2:
+            raise HaraInputError(f"{from_path}: the session has {len(recording)} frames; streaming needs at least 2.")
+        return recording
+    from hara.sim import Scenario, load_scenario, simulate_session
+
+    scenario = load_scenario(scenario_file) if scenario_file is not None else Scenario()
+    say(f"simulating {minutes:g} minutes of the lab (seed {seed}), streamed in a loop")
+    return simulate_session(duration_s=minutes * 60.0, seed=seed, scenario=scenario)
+
+
+def source_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """--from / --simulate and how to play it."""
+    options = [
+        click.option("--from", "from_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     help="A session file to stream (played in a loop)."),
+        click.option("--simulate", is_flag=True, help="Stream the simulated lab instead of a file."),
+        click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     help="Scenario YAML for --simulate."),
+        click.option("--minutes", type=click.FloatRange(min=0.2), default=SIMULATED_LOOP_MINUTES, show_default=True,
+                     help="Length of the simulated session that --simulate plays in a loop."),
+        click.option("--seed", type=int, default=0, show_default=True, help="Seed of --simulate."),
+        click.option("--speed", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
+                     help="Multiple of real time (0: as fast as possible)."),
+        click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
+                     help="Stop after this many seconds [default: run until Ctrl-C]."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def natnet_server_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    options = [
+        click.option("--host", default="127.0.0.1", show_default=True,
+                     help="Address to bind (an interface of this machine; 127.0.0.1 keeps it on this machine)."),
+        click.option("--command-port", type=click.IntRange(0, 65535), default=1510, show_default=True),
+        click.option("--data-port", type=click.IntRange(0, 65535), default=1511, show_default=True),
+        click.option("--multicast", "multicast_group", default=None,
+                     help="Stream to this multicast group (Motive's default: 239.255.42.99); needs --interface."),
+        click.option("--interface", default=None, help="Address of the interface to send multicast on."),
+        click.option("--natnet-version", "natnet_version", default="4.1", show_default=True,
+                     help="NatNet version streamed to clients that ask for none."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _natnet_server(recording: Any, *, host: str, command_port: int, data_port: int, multicast_group: str | None,
+                   interface: str | None, natnet_version: str, speed: float) -> Any:
+    from hara.capture.natnet.scene_frames import RecordingFeed
+    from hara.capture.natnet.server import NatNetServer
+
+    head = recording.scene.skeleton.index(recording.scene.skeleton.head)
+    headset = recording.joint_poses[:, head] if head is not None and recording.scene.headset_id is not None else None
+    feed = RecordingFeed(recording, loop=True, headset_poses=headset)
+    return NatNetServer(feed, host=host, command_port=command_port, data_port=data_port, speed=speed,
+                        version=_parse_version(natnet_version), multicast_group=multicast_group,
+                        multicast_interface=interface, on_event=say)
+
+
+class LoopedGaze:
+    """A gaze feed played again and again, each lap ``lap_s`` later (as the NatNet feed loops its frames)."""
+
+    def __init__(self, feed: Any, lap_s: float) -> None:
+        self.feed = feed
+        self.lap_s = lap_s
+
+    def batches(self) -> Iterator[Any]:
+        import dataclasses
+
+        lap = 0
+        while True:
+            count = 0
+            for batch in self.feed.batches():
+                count += 1
+                yield dataclasses.replace(batch, timestamps_s=batch.timestamps_s + lap * self.lap_s)
+            if not count:
+                return
+            lap += 1
+
+
+def _pupil_server(recording: Any, *, host: str, port: int, speed: float) -> Any:
+    from hara.capture.pupil.feed import GazeFeed
+    from hara.capture.pupil.server import PupilServer
+
+    if not len(recording.gaze):
+        raise HaraInputError("The session has no gaze to stream as Pupil Capture.")
+    head = recording.scene.skeleton.head if recording.scene.headset_id is not None else None
+    feed = GazeFeed.from_recording(recording, headset=head)  # the head carries the headset the NatNet side sends
+    return PupilServer(LoopedGaze(feed, recording.duration_s), host=host, port=port, speed=speed)
+
+
+def _serve(servers: list[Any], describe: Callable[[], str], duration_s: float | None) -> None:
+    show = status_printer()
+    with stop_on_signals() as stop:
+        for server in servers:
+            server.start()
+        started = time.monotonic()
+        try:
+            while not stop.is_set() and (duration_s is None or time.monotonic() - started < duration_s):
+                stop.wait(1.0)
+                show(describe())
+        finally:
+            for server in servers:
+                server.stop()
+    click.echo("", err=True)
+    say("stopped")
+
+
+@app.group()
+def serve() -> None:
+    """Stand-in devices: stream a session, or the simulated lab, as Motive (NatNet) and Pupil Capture do.
+
+    What hara's tests and `hara record` / `hara live` use when there is no motion-capture
+    studio; everything binds to 127.0.0.1 unless --host names an interface.
+    """
+
+
+@serve.command("natnet")
+@source_options
+@natnet_server_options
+def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+                 speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
+                 multicast_group: str | None, interface: str | None, natnet_version: str) -> None:
+    """A stand-in Motive: answers NatNet's command port and streams frames in real time (or --speed X)."""
+    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    server = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
+                            multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
+                            speed=speed)
+    say(f"stand-in Motive on {host}: command port {command_port}, data port {data_port}, "
+        f"{recording.frame_rate_hz:.0f} Hz x {speed:g}, {len(recording.scene.objects)} rigid bodies, "
+        f"{len(recording.scene.skeleton.joints)} bones; Ctrl-C stops")
+    _serve([server], lambda: f"NatNet: {server.frames_sent} frames sent to {len(server.clients)} client(s)",
+           duration_s)
+
+
+@serve.command("pupil")
+@source_options
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to bind.")
+@click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
+              help="Pupil Remote's port (Pupil Capture's default: 50020).")
+def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+                speed: float, duration_s: float | None, host: str, port: int) -> None:
+    """A stand-in Pupil Capture: answers Pupil Remote and publishes 3D gaze in Pupil's format and clock."""
+    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    server = _pupil_server(recording, host=host, port=port, speed=speed)
+    say(f"stand-in Pupil Capture on {host}: Pupil Remote port {port}; Ctrl-C stops")
+    _serve([server], lambda: f"Pupil: {server.published} gaze samples published", duration_s)
+
+
+@serve.command("both")
+@source_options
+@natnet_server_options
+@click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
+              help="Pupil Remote's port.")
+def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+               speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
+               multicast_group: str | None, interface: str | None, natnet_version: str, port: int) -> None:
+    """Both stand-ins on one clock: Motive (NatNet) and Pupil Capture streaming the same session."""
+    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    natnet = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
+                            multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
+                            speed=speed)
+    pupil = _pupil_server(recording, host=host, port=port, speed=speed)
+    say(f"stand-in Motive on {host}:{command_port}/{data_port} and Pupil Capture on {host}:{port}; Ctrl-C stops")
+    _serve([natnet, pupil], lambda: f"NatNet: {natnet.frames_sent} frames sent to {len(natnet.clients)} client(s) | "
+                                    f"Pupil: {pupil.published} gaze samples published", duration_s)
+
+
+@app.command()
+@click.option("--natnet", "natnet_host", required=True, help="Motive's address (or the stand-in's: 127.0.0.1).")
+@click.option("--command-port", type=click.IntRange(1, 65535), default=1510, show_default=True)
+@click.option("--data-port", type=click.IntRange(1, 65535), default=1511, show_default=True)
+@click.option("--multicast", "multicast_group", default=None,
+              help="Receive Motive's multicast group (e.g. 239.255.42.99) instead of unicast; needs --local.")
+@click.option("--local", "local_ip", default="127.0.0.1", show_default=True,
+              help="Address of this machine's interface towards Motive.")
+@click.option("--natnet-version", "natnet_version", default="4.1", show_default=True,
+              help="NatNet version to ask Motive for.")
+@click.option("--pupil", "pupil_address", default=None,
+              help="Pupil Capture's address, HOST or HOST:PORT (Pupil Remote, default port 50020); without it, "
+                   "motion capture alone.")
+@click.option("--min-confidence", type=click.FloatRange(0.0, 1.0), default=0.6, show_default=True,
+              help="Gaze samples below this confidence are not recorded.")
+@click.option("--scene", "scene_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Scene YAML naming the rigid bodies [default: built from Motive's model definitions].")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
+              help="Stop after this many seconds [default: until Ctrl-C or SIGTERM].")
+@click.option("--connect-timeout", type=click.FloatRange(min=0.1), default=5.0, show_default=True,
+              help="Seconds to wait for Motive's answer.")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The new session file (HDF5).")
+@click.option("--force", is_flag=True, help="Overwrite the session file if it exists.")
+def record(natnet_host: str, command_port: int, data_port: int, multicast_group: str | None, local_ip: str,
+           natnet_version: str, pupil_address: str | None, min_confidence: float, scene_file: Path | None,
+           duration_s: float | None, connect_timeout: float, out_path: Path, force: bool) -> None:
+    """Record motion capture from Motive (NatNet), and gaze from Pupil Capture, into a session file.
+
+    One host clock stamps every frame; the file is flushed at least once a second, so a crash
+    loses at most the last second. Ctrl-C or SIGTERM stops cleanly.
+    """
+    from hara.capture.natnet.client import NatNetClient
+    from hara.capture.recorder import Recorder
+    from hara.capture.sources import NatNetMocap, PupilGaze, scene_from_definitions
+    from hara.recording_file import RecordingWriter
+    from hara.scene import load_scene
+
+    if out_path.exists() and not force:
+        raise HaraInputError(f"{out_path}: already exists; pass --force to overwrite it.")
+    scene = load_scene(scene_file) if scene_file is not None else None
+    client = NatNetClient(natnet_host, command_port=command_port, data_port=data_port, local_ip=local_ip,
+                          multicast_group=multicast_group, version=_parse_version(natnet_version), on_event=say)
+    pupil = _pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
+    client.start()
+    try:
+        if not client.wait_ready(connect_timeout):
+            raise HaraInputError(f"{natnet_host}:{command_port}: no answer from Motive within {connect_timeout:g} s "
+                                 "(is it streaming, to this address, with the command port given?).")
+        if scene is None:
+            assert client.definitions is not None
+            scene, notes = scene_from_definitions(client.definitions)
+            for note in notes:
+                say(note)
+        info = client.server_info
+        metadata = {"natnet_server": f"{natnet_host}:{command_port}",
+                    "natnet_app": "" if info is None else f"{info.app_name} {'.'.join(map(str, info.app_version))}",
+                    "natnet_version": ".".join(map(str, client.stream_version))}
+        gaze = None
+        if pupil is not None:
+            pupil.start()
+            if not pupil.connected:
+                say(f"no answer from Pupil Capture at {pupil_address}: recording motion capture alone until it "
+                    "answers")
+            if scene.headset_id is None:
+                say("the scene names no gaze headset (gaze.headset): Pupil's gaze is taken as world coordinates")
+            gaze = PupilGaze(pupil, scene)
+            metadata["pupil_capture"] = str(pupil_address)
+        show = status_printer()
+        with RecordingWriter(out_path, scene, source="natnet", metadata=metadata, force=force) as writer, \
+                stop_on_signals() as stop:
+            recorder = Recorder(writer, NatNetMocap(client, scene), gaze, clock=client.clock)
+            status = recorder.run(duration_s=duration_s, stop=stop, on_status=lambda s: show(s.line()))
+    finally:
+        client.stop()
+        if pupil is not None:
+            pupil.stop()
+    click.echo("", err=True)
+    gaze_part = "" if status.gaze is None else f", {status.gaze_samples} gaze samples"
+    click.echo(f"wrote {out_path}: {status.frames} frames in {status.elapsed_s:.1f} s{gaze_part}, "
+               f"{status.mocap.get('dropped', 0)} dropped, {status.mocap.get('reconnects', 0)} reconnects")
+
+
+def _pupil_client(address: str | None, *, clock: Callable[[], float], min_confidence: float) -> Any:
+    if address is None:
+        return None
+    from hara.capture.pupil.client import PupilClient
+
+    host, _, port_text = address.partition(":")
+    try:
+        port = int(port_text) if port_text else 50020
+    except ValueError:
+        raise HaraInputError(f"--pupil is HOST or HOST:PORT. Got {address!r} instead.") from None
+    if not host or not 0 < port < 65536:
+        raise HaraInputError(f"--pupil is HOST or HOST:PORT with a port 1-65535. Got {address!r} instead.")
+
+    def event(happened: Any) -> None:
+        say(f"Pupil Capture: {happened.message}")
+
+    return PupilClient(host, port, clock=clock, min_confidence=min_confidence, on_event=event)

@@ -1,0 +1,140 @@
+"""`hara serve` + `hara record` over loopback: the recorded session holds what the stand-in sent.
+
+Every process binds to 127.0.0.1 on ports picked free for the test, runs for a bounded time
+and is stopped by the test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hara.recording_file import read_recording
+from hara.sim import simulate_session
+
+pytestmark = pytest.mark.slow
+
+
+def free_ports(count: int) -> list[int]:
+    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for sock in sockets:
+            sock.bind(("127.0.0.1", 0))
+        return [sock.getsockname()[1] for sock in sockets]
+    finally:
+        for sock in sockets:
+            sock.close()
+
+
+def hara(*args: object, **kwargs: object) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", "hara", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, **kwargs)  # type: ignore[call-overload]
+
+
+def stop(process: subprocess.Popen[bytes], timeout: float = 10.0) -> tuple[str, str]:
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    out, err = process.communicate(timeout=timeout)
+    return out.decode(), err.decode()
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("serve") / "served.h5"
+    from hara.recording_file import write_recording
+
+    write_recording(path, simulate_session(duration_s=20.0, seed=7))
+    return path
+
+
+def test_record_from_the_stand_in_motive_gets_its_frames(session, tmp_path):
+    command, data = free_ports(2)
+    server = hara("serve", "natnet", "--from", session, "--command-port", command, "--data-port", data,
+                  "--duration", 30)
+    try:
+        time.sleep(1.0)
+        out = tmp_path / "recorded.h5"
+        recorder = subprocess.run([sys.executable, "-m", "hara", "record", "--natnet", "127.0.0.1", "--command-port",
+                                   str(command), "--data-port", str(data), "--duration", "4", "--out", str(out),
+                                   "--scene", str(Path(__file__).resolve().parents[2] / "src/hara/data/thesis_scene.yaml")],
+                                  capture_output=True, timeout=30)
+        assert recorder.returncode == 0, recorder.stderr.decode()
+        assert "wrote" in recorder.stdout.decode() and "0 dropped" in recorder.stdout.decode()
+    finally:
+        stop(server)
+    recorded, served = read_recording(out), read_recording(session)
+    assert len(recorded) == pytest.approx(4 * 120, rel=0.05)
+    assert np.all(np.diff(recorded.times_s) > 0)
+    # The poses are the served session's, as float32, frames in order from some frame on.
+    first = recorded.object_poses[0]
+    start = int(np.argmin(np.nanmax(np.abs(served.object_poses - first), axis=(1, 2))))
+    rows = (start + np.arange(len(recorded))) % len(served)
+    np.testing.assert_array_equal(recorded.object_poses, served.object_poses[rows].astype(np.float32))
+    np.testing.assert_array_equal(recorded.joint_poses, served.joint_poses[rows].astype(np.float32))
+    info = json.loads(subprocess.run([sys.executable, "-m", "hara", "info", str(out), "--json"], capture_output=True,
+                                     timeout=60, check=True).stdout)
+    assert info["frames"] == len(recorded)
+
+
+def test_a_stand_in_restarted_mid_recording_is_survived_and_the_gap_shows(session, tmp_path):
+    command, data = free_ports(2)
+    out = tmp_path / "gap.h5"
+    server = hara("serve", "natnet", "--from", session, "--command-port", command, "--data-port", data)
+    recorder = hara("record", "--natnet", "127.0.0.1", "--command-port", command, "--data-port", data,
+                    "--duration", 9, "--out", out)
+    try:
+        time.sleep(3.0)
+        stop(server)
+        time.sleep(2.5)  # Motive is away
+        server = hara("serve", "natnet", "--from", session, "--command-port", command, "--data-port", data)
+        _, err = recorder.communicate(timeout=30)
+        assert recorder.returncode == 0, err.decode()
+    finally:
+        stop(server)
+        if recorder.poll() is None:
+            stop(recorder)
+    assert "reconnect" in err.decode().lower() or "connected" in err.decode().lower()
+    recorded = read_recording(out)
+    gaps = np.diff(recorded.times_s)
+    assert gaps.max() > 2.0  # the gap is in the file, not filled
+    assert recorded.times_s[-1] > 6.0  # and recording went on after it
+    assert os.path.getsize(out) > 0
+
+
+def test_serve_both_into_record_gives_mocap_and_gaze_at_their_rates(session, tmp_path):
+    command, data, pupil = free_ports(3)
+    out = tmp_path / "both.h5"
+    server = hara("serve", "both", "--from", session, "--command-port", command, "--data-port", data, "--port", pupil)
+    try:
+        time.sleep(1.5)
+        recorder = subprocess.run([sys.executable, "-m", "hara", "record", "--natnet", "127.0.0.1", "--command-port",
+                                   str(command), "--data-port", str(data), "--pupil", f"127.0.0.1:{pupil}",
+                                   "--duration", "10", "--out", str(out)], capture_output=True, timeout=60)
+        assert recorder.returncode == 0, recorder.stderr.decode()
+    finally:
+        stop(server)
+    info = json.loads(subprocess.run([sys.executable, "-m", "hara", "info", str(out), "--json"], capture_output=True,
+                                     timeout=60, check=True).stdout)
+    assert info["frames"] == pytest.approx(10 * 120, rel=0.01)
+    assert info["duration_s"] == pytest.approx(10.0, abs=0.2)
+    served = read_recording(session)
+    confident = served.gaze.confidence > 0.6
+    served_rate = np.count_nonzero(confident) / served.duration_s
+    assert info["gaze_samples"] / info["duration_s"] == pytest.approx(served_rate, rel=0.1)
+    recorded = read_recording(out)
+    assert recorded.aligned_gaze.valid.mean() > 0.8
+    # The scene came from Motive's model definitions: every body, as boxes.
+    assert recorded.scene.object_names == served.scene.object_names
+    for args in (("features", out, "--out", tmp_path / "f.h5"), ("snapshot", out, "--time", 5, "--out", tmp_path / "s.png")):
+        done = subprocess.run([sys.executable, "-m", "hara", *map(str, args)], capture_output=True, timeout=120)
+        assert done.returncode == 0, done.stderr.decode()
+    assert (tmp_path / "f.h5").stat().st_size > 0 and (tmp_path / "s.png").stat().st_size > 0
