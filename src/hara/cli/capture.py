@@ -188,6 +188,7 @@ def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | N
                  speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
                  multicast_group: str | None, interface: str | None, natnet_version: str) -> None:
     """A stand-in Motive: answers NatNet's command port and streams frames in real time (or --speed X)."""
+    _parse_version(natnet_version)
     recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
     server = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
@@ -222,6 +223,7 @@ def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | Non
                speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
                multicast_group: str | None, interface: str | None, natnet_version: str, port: int) -> None:
     """Both stand-ins on one clock: Motive (NatNet) and Pupil Capture streaming the same session."""
+    _parse_version(natnet_version)
     recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
     natnet = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
@@ -280,7 +282,8 @@ def record(natnet_host: str, command_port: int, data_port: int, multicast_group:
     try:
         if not client.wait_ready(connect_timeout):
             raise HaraInputError(f"{natnet_host}:{command_port}: no answer from Motive within {connect_timeout:g} s "
-                                 "(is it streaming, to this address, with the command port given?).")
+                                 f"(is it streaming, with this command port, and is --local {local_ip} this "
+                                 "computer's address on Motive's network?).")
         if scene is None:
             assert client.definitions is not None
             scene, notes = scene_from_definitions(client.definitions)
