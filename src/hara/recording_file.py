@@ -73,6 +73,9 @@ class RecordingWriter:
         Overwrite an existing file.
     flush_interval_s : float
         Longest time data stays in memory, seconds.
+    device_clocks : bool
+        Also keep each stream's own timestamps (``mocap/device_times_s``, ``mocap/frame_numbers``,
+        ``gaze/device_times_s``), as a live recorder does; readers of the session ignore them.
 
     Raises
     ------
@@ -91,15 +94,17 @@ class RecordingWriter:
         vocabulary: LabelVocabulary | None = None,
         force: bool = False,
         flush_interval_s: float = 1.0,
+        device_clocks: bool = False,
     ) -> None:
         self.path = Path(path)
+        self.device_clocks = device_clocks
         _check_new_path(self.path, force)
         self.scene = scene
         self.vocabulary = vocabulary or LabelVocabulary()
         self.flush_interval_s = flush_interval_s
         self.frames_written = 0
         self.gaze_written = 0
-        self._frames: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
+        self._frames: list[tuple[NDArray[Any], ...]] = []
         self._gaze: list[tuple[NDArray[np.float64], ...]] = []
         self._last_flush_wall = time.monotonic()
         self._file: h5py.File | None = h5py.File(self.path, "w", libver="latest")
@@ -130,6 +135,11 @@ class RecordingWriter:
                              chunks=(1200, n_objects, 7), **pose_opts)
         mocap.create_dataset("joint_poses", shape=(0, n_joints, 7), maxshape=(None, n_joints, 7),
                              chunks=(1200, n_joints, 7), **pose_opts)
+        if self.device_clocks:
+            mocap.create_dataset("device_times_s", shape=(0,), maxshape=(None,), chunks=(1200,), dtype=np.float64,
+                                 fillvalue=nan)
+            mocap.create_dataset("frame_numbers", shape=(0,), maxshape=(None,), chunks=(1200,), dtype=np.int64,
+                                 fillvalue=-1)
         gaze = root.create_group("gaze")
         gaze.create_dataset("times_s", shape=(0,), maxshape=(None,), chunks=(2000,), dtype=np.float64,
                             fillvalue=nan)
@@ -137,6 +147,9 @@ class RecordingWriter:
             gaze.create_dataset(name, shape=(0, 3), maxshape=(None, 3), chunks=(2000, 3), **pose_opts)
         gaze.create_dataset("confidence", shape=(0,), maxshape=(None,), chunks=(2000,), dtype=_POSE_DTYPE,
                             fillvalue=nan)
+        if self.device_clocks:
+            gaze.create_dataset("device_times_s", shape=(0,), maxshape=(None,), chunks=(2000,), dtype=np.float64,
+                                fillvalue=nan)
         # Created now because SWMR allows no new datasets later; filled when the writer closes.
         labels = root.create_group("labels")
         labels.attrs["vocabulary"] = json.dumps(list(self.vocabulary.names))
@@ -147,7 +160,8 @@ class RecordingWriter:
     # ----------------------------------------------------------------------------------
 
     def append_frames(
-        self, times_s: npt.ArrayLike, object_poses: npt.ArrayLike, joint_poses: npt.ArrayLike
+        self, times_s: npt.ArrayLike, object_poses: npt.ArrayLike, joint_poses: npt.ArrayLike, *,
+        device_times_s: npt.ArrayLike | None = None, frame_numbers: npt.ArrayLike | None = None,
     ) -> None:
         """Append motion-capture frames.
 
@@ -157,12 +171,16 @@ class RecordingWriter:
             Seconds from the session start, increasing.
         object_poses : array_like, shape (n, N, 7) or (N, 7)
         joint_poses : array_like, shape (n, J, 7) or (J, 7)
+        device_times_s, frame_numbers : array_like, shape (n,), optional
+            The device's own timestamps and frame numbers (kept with ``device_clocks``).
         """
         times = np.atleast_1d(np.asarray(times_s, dtype=np.float64))
         n_objects, n_joints = len(self.scene.objects), len(self.scene.skeleton.joints)
         objects = np.asarray(object_poses, dtype=np.float64).reshape(times.size, n_objects, 7)
         joints = np.asarray(joint_poses, dtype=np.float64).reshape(times.size, n_joints, 7)
-        self._frames.append((times, objects, joints))
+        devices = np.full(times.size, np.nan) if device_times_s is None else np.asarray(device_times_s, np.float64)
+        numbers = np.full(times.size, -1) if frame_numbers is None else np.asarray(frame_numbers, np.int64)
+        self._frames.append((times, objects, joints, devices.reshape(times.size), numbers.reshape(times.size)))
         self.flush_if_due()
 
     def append_gaze(
@@ -171,6 +189,8 @@ class RecordingWriter:
         origins: npt.ArrayLike,
         far_points: npt.ArrayLike,
         confidence: npt.ArrayLike,
+        *,
+        device_times_s: npt.ArrayLike | None = None,
     ) -> None:
         """Append raw gaze samples with their own timestamps.
 
@@ -179,14 +199,18 @@ class RecordingWriter:
         times_s : array_like, shape (g,) or ()
         origins, far_points : array_like, shape (g, 3) or (3,), world frame, metres
         confidence : array_like, shape (g,) or ()
+        device_times_s : array_like, shape (g,), optional
+            The eye tracker's own timestamps (kept with ``device_clocks``).
         """
         times = np.atleast_1d(np.asarray(times_s, dtype=np.float64))
+        devices = np.full(times.size, np.nan) if device_times_s is None else np.asarray(device_times_s, np.float64)
         self._gaze.append(
             (
                 times,
                 np.asarray(origins, dtype=np.float64).reshape(times.size, 3),
                 np.asarray(far_points, dtype=np.float64).reshape(times.size, 3),
                 np.atleast_1d(np.asarray(confidence, dtype=np.float64)),
+                devices.reshape(times.size),
             )
         )
         self.flush_if_due()
@@ -208,29 +232,31 @@ class RecordingWriter:
             raise HaraInputError(f"{self.path}: the recording is already closed.")
         if self._frames:
             times = np.concatenate([f[0] for f in self._frames])
-            self._extend(
-                self._file["mocap"],
-                {
-                    "times_s": times,
-                    "object_poses": np.concatenate([f[1] for f in self._frames]),
-                    "joint_poses": np.concatenate([f[2] for f in self._frames]),
-                },
-            )
+            columns = {
+                "times_s": times,
+                "object_poses": np.concatenate([f[1] for f in self._frames]),
+                "joint_poses": np.concatenate([f[2] for f in self._frames]),
+            }
+            if self.device_clocks:
+                columns["device_times_s"] = np.concatenate([f[3] for f in self._frames])
+                columns["frame_numbers"] = np.concatenate([f[4] for f in self._frames])
+            self._extend(self._file["mocap"], columns)
             self.frames_written += times.size
             self._frames.clear()
         if self._gaze:
-            stacked = [np.concatenate([g[i] for g in self._gaze]) for i in range(4)]
-            self._extend(
-                self._file["gaze"],
-                dict(zip(("times_s", "origins", "far_points", "confidence"), stacked, strict=True)),
-            )
+            names = ("times_s", "origins", "far_points", "confidence", "device_times_s")
+            stacked = [np.concatenate([g[i] for g in self._gaze]) for i in range(len(names))]
+            columns = dict(zip(names, stacked, strict=True))
+            if not self.device_clocks:
+                del columns["device_times_s"]
+            self._extend(self._file["gaze"], columns)
             self.gaze_written += stacked[0].size
             self._gaze.clear()
         self._file.flush()
         self._last_flush_wall = time.monotonic()
 
     @staticmethod
-    def _extend(group: h5py.Group, columns: Mapping[str, NDArray[np.float64]]) -> None:
+    def _extend(group: h5py.Group, columns: Mapping[str, NDArray[Any]]) -> None:
         # Data first, times last: a crash in between leaves NaN times that the reader drops.
         names = sorted(columns, key=lambda name: name == "times_s")
         for name in names:

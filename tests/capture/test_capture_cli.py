@@ -132,6 +132,14 @@ def test_serve_both_into_record_gives_mocap_and_gaze_at_their_rates(session, tmp
     assert info["gaze_samples"] / info["duration_s"] == pytest.approx(served_rate, rel=0.1)
     recorded = read_recording(out)
     assert recorded.aligned_gaze.valid.mean() > 0.8
+    import h5py
+
+    with h5py.File(out, "r") as root:  # each stream keeps its own clock beside the session's
+        numbers, device = root["mocap/frame_numbers"][()], root["mocap/device_times_s"][()]
+        pupil_times = root["gaze/device_times_s"][()]
+    assert np.all(np.diff(numbers) == 1) and np.allclose(np.diff(device), 1 / 120, atol=1e-6)
+    offset = pupil_times - recorded.gaze.times_s
+    assert np.ptp(offset) < 0.01  # one clock offset between Pupil's clock and the session's
     # The scene came from Motive's model definitions: every body, as boxes.
     assert recorded.scene.object_names == served.scene.object_names
     for args in (("features", out, "--out", tmp_path / "f.h5"), ("snapshot", out, "--time", 5, "--out", tmp_path / "s.png")):

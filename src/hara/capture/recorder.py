@@ -4,7 +4,8 @@ The recorder polls its sources in one loop (no thread of its own beside theirs):
 motion-capture frame and gaze sample carries the host time of its arrival (the sources stamp
 it with the recorder's clock), the session time is that minus the time recording started,
 and each stream keeps its own timestamps besides (Motive's frame numbers and timestamps are
-written to the file's metadata summary; Pupil's clock offset estimates too). The loop asks
+written beside the session's times when the writer keeps device clocks, and Pupil's
+timestamps too). The loop asks
 the writer to flush at least every ``flush_interval_s`` of wall-clock time, also when no
 data arrives, so a stalled stream loses at most that much when the recorder is killed.
 
@@ -74,12 +75,15 @@ class GazeSamples:
     host_times_s : ndarray, shape (g,)
     origins, far_points : ndarray, shape (g, 3)
     confidence : ndarray, shape (g,)
+    device_times_s : ndarray, shape (g,), or None
+        The eye tracker's own timestamps (Pupil's clock).
     """
 
     host_times_s: FloatArray
     origins: FloatArray
     far_points: FloatArray
     confidence: FloatArray
+    device_times_s: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.host_times_s.size)
@@ -236,7 +240,9 @@ class Recorder:
             keep = times > before
             if keep.any():
                 times = times[keep]
-                self.writer.append_frames(times, frames.object_poses[keep], frames.joint_poses[keep])
+                self.writer.append_frames(times, frames.object_poses[keep], frames.joint_poses[keep],
+                                          device_times_s=frames.device_times_s[keep],
+                                          frame_numbers=frames.frame_numbers[keep])
                 self._last_time_s = float(times[-1])
                 self.status.frames += int(times.size)
                 self._note_tracked(times, np.asarray(np.isfinite(frames.object_poses[keep]).all(axis=2)))
@@ -247,7 +253,8 @@ class Recorder:
             samples = self.gaze.poll(self.track)
             if len(samples):
                 times = samples.host_times_s - self.start_s
-                self.writer.append_gaze(times, samples.origins, samples.far_points, samples.confidence)
+                self.writer.append_gaze(times, samples.origins, samples.far_points, samples.confidence,
+                                        device_times_s=samples.device_times_s)
                 self.status.gaze_samples += len(samples)
                 self._recent_gaze = np.concatenate([self._recent_gaze, times])
                 taken += len(samples)

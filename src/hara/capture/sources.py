@@ -201,7 +201,9 @@ class PupilGaze:
         origins, far_points = world_gaze_rays(gaze, poses[rows], self.scene.eye_in_headset)
         placed = np.isfinite(origins).all(axis=1) & np.isfinite(far_points).all(axis=1)
         self.unplaced += int(np.count_nonzero(~placed))
-        return GazeSamples(times[rows][placed], origins[placed], far_points[placed], gaze.confidence[placed])
+        device = np.array([d.timestamp_s for d in datums], dtype=np.float64)
+        return GazeSamples(times[rows][placed], origins[placed], far_points[placed], gaze.confidence[placed],
+                           device[placed])
 
     def counters(self) -> dict[str, int]:
         client = self.client

@@ -304,7 +304,8 @@ def record(natnet_host: str, command_port: int, data_port: int, multicast_group:
             gaze = PupilGaze(pupil, scene)
             metadata["pupil_capture"] = str(pupil_address)
         show = status_printer()
-        with RecordingWriter(out_path, scene, source="natnet", metadata=metadata, force=force) as writer, \
+        with RecordingWriter(out_path, scene, source="natnet", metadata=metadata, force=force,
+                             device_clocks=True) as writer, \
                 stop_on_signals() as stop:
             recorder = Recorder(writer, NatNetMocap(client, scene), gaze, clock=client.clock)
             status = recorder.run(duration_s=duration_s, stop=stop, on_status=lambda s: show(s.line()))
