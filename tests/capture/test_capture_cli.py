@@ -146,3 +146,31 @@ def test_serve_both_into_record_gives_mocap_and_gaze_at_their_rates(session, tmp
         done = subprocess.run([sys.executable, "-m", "hara", *map(str, args)], capture_output=True, timeout=120)
         assert done.returncode == 0, done.stderr.decode()
     assert (tmp_path / "f.h5").stat().st_size > 0 and (tmp_path / "s.png").stat().st_size > 0
+
+
+def test_lab_streaming_layer_outlets_of_the_stand_in_record_like_natnet(session, tmp_path):
+    pytest.importorskip("pylsl")
+    config = Path(__file__).with_name("lsl_api.cfg")  # resolution kept on this machine (127.0.0.1 only)
+    env = {**os.environ, "LSLAPICFG": str(config)}
+    command, data = free_ports(2)
+    server = subprocess.Popen([sys.executable, "-c", (
+        "import sys; from hara.cli import main; sys.exit(main(sys.argv[1:]))"), "serve", "natnet", "--from",
+        str(session), "--lsl", "--command-port", str(command), "--data-port", str(data)], env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    out = tmp_path / "lsl.h5"
+    scene = Path(__file__).resolve().parents[2] / "src/hara/data/thesis_scene.yaml"
+    try:
+        time.sleep(2.0)
+        recorder = subprocess.run([sys.executable, "-m", "hara", "record", "--lsl", "hara-mocap", "--lsl", "hara-gaze",
+                                   "--scene", str(scene), "--duration", "4", "--out", str(out)], env=env,
+                                  capture_output=True, timeout=60)
+        assert recorder.returncode == 0, recorder.stderr.decode()
+    finally:
+        stop(server)
+    recorded, served = read_recording(out), read_recording(session)
+    assert len(recorded) == pytest.approx(4 * 120, rel=0.05) and recorded.times_s[0] >= 0
+    assert len(recorded.gaze) > 0.5 * 4 * len(served.gaze) / served.duration_s
+    first = recorded.object_poses[0]
+    start = int(np.argmin(np.nanmax(np.abs(served.object_poses - first), axis=(1, 2))))
+    rows = (start + np.arange(len(recorded))) % len(served)
+    np.testing.assert_array_equal(recorded.object_poses, served.object_poses[rows].astype(np.float32))

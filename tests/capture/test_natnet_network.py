@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import socket
-import struct
 import time
 from collections.abc import Callable, Iterator
 
@@ -65,6 +64,10 @@ def with_gaps(recording: Recording) -> Recording:
     objects[10:30, 5, 3] = np.nan
     joints[::11, 8] = np.nan
     return dataclasses.replace(recording, object_poses=objects, joint_poses=joints)
+
+
+def poses_array(poses: list) -> np.ndarray:
+    return np.array([p[0] for p in poses])
 
 
 def wait_until(condition: Callable[[], bool], timeout_s: float = 3.0) -> bool:
@@ -148,6 +151,9 @@ def test_an_untracked_body_is_sent_invalid_at_the_origin() -> None:
     bones = frame.skeletons[0].bones
     assert bones.ids.tolist() == [(1 << 16) | b for b in range(1, 14)]
     assert not bones.tracking_valid[2] and bones.orientations[2].tolist() == [0, 0, 0, 1]
+    poses = body_poses(bodies, [3, 99, -1, 10, 5])
+    np.testing.assert_array_equal(poses[0], as_sent(objects)[2])
+    assert np.isnan(poses[1:]).all()  # absent, none, the untracked headset, the untracked scrubber
 
 
 def stand_in_scene() -> Scene:
@@ -222,13 +228,6 @@ def test_bone_names_may_carry_the_skeleton_name() -> None:
     assert mapping.skeleton_id == 1 and mapping.joint_bone_ids.tolist() == list(range(1, 14))
 
 
-def test_body_poses_of_absent_and_negative_ids_are_nan() -> None:
-    frame = frame_from_poses(1, 0.0, np.zeros((9, 7)) + [0, 0, 0, 0, 0, 0, 1], np.zeros((13, 7)), default_scene())
-    poses = body_poses(frame.rigid_bodies, [3, 99, -1, 10])
-    assert poses[0].tolist() == [0, 0, 0, 0, 0, 0, 1]
-    assert np.isnan(poses[1:]).all()  # absent, none, the untracked headset
-
-
 def test_recording_feed_numbers_and_loops() -> None:
     recording = make_recording(5)
     feed = RecordingFeed(recording)
@@ -300,6 +299,8 @@ def test_every_frame_arrives_with_the_recorded_poses(running, recording: Recordi
     poses = [mapping.poses(r.frame) for r in received]
     np.testing.assert_array_equal(np.array([p[0] for p in poses]), as_sent(recording.object_poses))
     np.testing.assert_array_equal(np.array([p[1] for p in poses]), as_sent(recording.joint_poses))
+    by_name = SceneMapping.from_definitions(renamed(recording.scene, 50), client.definitions)  # other ids
+    np.testing.assert_array_equal(np.array([by_name.poses(r.frame)[0] for r in received]), poses_array(poses))
     assert [r.frame.timestamp_s for r in received] == recording.times_s.tolist()
     arrivals = np.array([r.host_time_s for r in received])
     assert np.all(np.diff(arrivals) >= 0) and arrivals[-1] - arrivals[0] > 0.1  # 240 frames at 1200 Hz
@@ -451,14 +452,6 @@ def test_gaps_in_frame_numbers_count_as_dropped_frames(recording: Recording) -> 
         assert wait_until(lambda: client.definitions_received >= 2)  # frame 50 said the models changed
 
 
-def test_objects_map_by_name_over_the_wire(recording: Recording) -> None:
-    with serve(RecordingFeed(recording)) as server, client_of(server) as client:
-        assert server.wait(5.0) and wait_until(lambda: client.frames_received == 240)
-        mapping = SceneMapping.from_definitions(renamed(recording.scene, 50), client.definitions)
-        objects = np.array([mapping.poses(r.frame)[0] for r in client.poll()])
-        np.testing.assert_array_equal(objects, as_sent(recording.object_poses))
-
-
 def test_a_full_queue_drops_the_oldest(recording: Recording) -> None:
     with serve(RecordingFeed(recording)) as server, client_of(server, queue_size=10) as client:
         assert server.wait(5.0) and wait_until(lambda: client.frames_received == 240)
@@ -517,6 +510,24 @@ def test_bad_settings_are_refused() -> None:
         NatNetClient(reconnect_after_s=0.0)
     with pytest.raises(HaraInputError, match="224.0.0.0-239.255.255.255"):
         NatNetClient(multicast_group="127.0.0.1")
+    with pytest.raises(HaraInputError, match="224.0.0.0-239.255.255.255"):
+        NatNetServer(feed, multicast_group="not an address", multicast_interface=LOCAL)
+
+
+def test_client_start_failures_are_reported(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without touching a network: the name lookup and the bind fail by substitution."""
+    client = NatNetClient(LOCAL)
+    with monkeypatch.context() as patch:
+        patch.setattr(socket, "gethostbyname", lambda name: (_ for _ in ()).throw(OSError("no such host")))
+        with pytest.raises(HaraInputError, match="'127.0.0.1' does not resolve: no such host"):
+            client.start()
+    with monkeypatch.context() as patch:
+        patch.setattr(NatNetClient, "_socket", staticmethod(lambda *a, **k: (_ for _ in ()).throw(OSError("busy"))))
+        with pytest.raises(HaraInputError, match="cannot open its sockets on 127.0.0.1: busy"):
+            client.start()
+    with client:
+        with pytest.raises(HaraInputError, match="already running"):
+            client.start()
 
 
 def test_a_port_in_use_is_reported_and_a_server_restarts_cleanly() -> None:
@@ -533,12 +544,3 @@ def test_a_port_in_use_is_reported_and_a_server_restarts_cleanly() -> None:
     assert (again.command_port, again.data_port) == tuple(ports.values())
     assert again.wait(2.0) and again.frames_sent == 5
     again.stop()
-
-
-def test_the_frame_layout_is_what_motive_sends() -> None:
-    """A bone's id on the wire carries the skeleton id in its high 16 bits (checked on the raw bytes)."""
-    scene = default_scene()
-    frame = frame_from_poses(1, 0.0, np.zeros((9, 7)), np.zeros((13, 7)), scene)
-    packet = encode(frame, (3, 0))
-    start = packet.index(struct.pack("<ii", 1, 13))  # skeleton id 1 with 13 bones
-    assert struct.unpack_from("<i", packet, start + 8)[0] == 0x10001

@@ -27,16 +27,18 @@ class ListMocap:
 
     def __init__(self, recording: Recording, *, clock, rate_hz: float = 120.0, for_s: float = 0.5) -> None:
         self.recording, self.clock, self.rate_hz, self.for_s = recording, clock, rate_hz, for_s
-        self.start = clock()
+        self.start: float | None = None  # the first poll: the stream starts after the recorder
         self.sent = 0
         self.arrivals: list[float] = []
 
     @property
     def alive(self) -> bool:
-        return self.clock() - self.start < self.for_s + 0.2
+        return self.start is None or self.clock() - self.start < self.for_s + 0.2
 
     def poll(self) -> MocapFrames:
         now = self.clock()
+        if self.start is None:
+            self.start = now
         due = min(int((min(now - self.start, self.for_s)) * self.rate_hz), len(self.recording))
         rows = np.arange(self.sent, due)
         self.sent = due
@@ -95,6 +97,7 @@ def test_gaze_waits_for_the_headset_pose_and_goes_through_it(tmp_path):
     mocap = ListMocap(recording, clock=lambda: clock_now[0], for_s=1.0)
     gaze = ListGaze(np.array([100.05, 100.2, 100.9]))
     recorder = Recorder(writer, mocap, gaze, clock=lambda: clock_now[0])
+    recorder.step()  # the stream starts at 100 s with the recording
     clock_now[0] = 100.25
     recorder.step()  # frames up to 100.25 s: the first two samples can be placed, the third waits
     assert recorder.status.gaze_samples == 2 and gaze.pending.tolist() == [100.9]

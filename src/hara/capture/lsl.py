@@ -1,37 +1,32 @@
 """Lab Streaming Layer (LSL, through pylsl): hara's streams as LSL outlets, a lab's LSL streams as recorder sources.
 
 Labs run LSL apps: the OptiTrack app publishes Motive's rigid bodies (type ``MoCap``), Pupil
-Capture's LSL relay plugin publishes gaze (stream ``pupil_capture``, type ``Gaze``).
-:class:`LslMocapSource` and :class:`LslGazeSource` are the recorder's sources for such streams
-(``hara record --lsl NAME...``); :class:`MocapOutlet` and :class:`GazeOutlet` publish the
-stand-ins' streams (``hara serve ... --lsl``).
+Capture's LSL relay publishes gaze (stream ``pupil_capture``, type ``Gaze``). :class:`LslMocapSource`
+and :class:`LslGazeSource` are the recorder's sources for such streams (``hara record --lsl``);
+:class:`MocapOutlet` and :class:`GazeOutlet` publish the stand-ins' (``hara serve ... --lsl``).
 
 Motion capture (:func:`mocap_channel_labels`): float32, nominal 120 Hz; per scene object in the
-scene's order, then per skeleton joint (then the gaze headset, named ``headset``, when the scene
-has one), 7 channels ``<name>_x, _y, _z`` (position, metres) and ``<name>_qx, _qy, _qz, _qw``
-(quaternion, scalar last). Channel metadata follows XDF's MoCap meta-data: ``desc/channels/channel``
-with ``label``, ``object``, ``type`` (PositionX/Y/Z; OrientationB/C/D/A, A the scalar) and
-``unit``. An untracked pose is NaN. Reading, a channel belongs to an object by its ``object`` and
-``type`` metadata where it has both, else by its label ``<object>_<component>`` (any case);
-positions in millimetres or centimetres (by ``unit``) become metres. Scene objects and joints take
-the stream's objects of their names (a joint also ``<skeleton>_<joint>``); what the stream lacks,
-or carries in part, is NaN and listed in :attr:`MocapChannelMap.missing`; a pose with a NaN or a
-zero quaternion is untracked.
+scene's order, then per joint (then the headset, ``headset``, when the scene has one), 7 channels
+``<name>_x, _y, _z`` (metres) and ``<name>_qx, _qy, _qz, _qw`` (quaternion, scalar last), with
+XDF MoCap metadata per channel (``label``, ``object``, ``type`` PositionX/Y/Z, OrientationB/C/D/A
+where A is the scalar, ``unit``); NaN = untracked. Reading, a channel belongs to an object by its
+``object`` and ``type`` metadata, else by its label ``<object>_<component>`` (any case); positions
+in mm or cm (by ``unit``) become metres. Scene objects and joints take the stream's objects of their
+names (a joint also ``<skeleton>_<joint>``); what the stream lacks, or carries in part, is NaN and
+listed in :attr:`MocapChannelMap.missing`; a pose with a NaN or a zero quaternion is untracked.
 
-Gaze (:data:`GAZE_CHANNELS`): hara's world-frame gaze, float64, irregular rate. Pupil's relay
-publishes camera-frame gaze instead (:data:`PUPIL_RELAY_CHANNELS`: millimetres in the headset's
-scene camera, on Pupil's clock, which the relay sets to LSL's); :class:`LslGazeSource` knows it by
-its labels and carries it into the world through the headset's track and the scene's
-``eye_in_headset``, as :class:`hara.capture.sources.PupilGaze` does.
+Gaze (:data:`GAZE_CHANNELS`): hara's world-frame gaze, float64, irregular rate. Pupil's relay sends
+camera-frame gaze (:data:`PUPIL_RELAY_CHANNELS`: mm in the headset's scene camera, on Pupil's clock,
+which the relay sets to LSL's); :class:`LslGazeSource` knows it by its labels and places it in the
+world through the headset's track and the scene's ``eye_in_headset``, as ``sources.PupilGaze`` does.
 
-Clocks: an LSL timestamp is the sender's ``local_clock()`` at capture. A source adds the inlet's
-``time_correction()`` (liblsl's estimate of the sender's clock against this machine's) and the
-offset of the recorder's ``clock`` from ``pylsl.local_clock()`` (measured at every poll): host
-times are capture times on the recorder's clock; the raw timestamps are the device times.
+Clocks: an LSL timestamp is the sender's ``local_clock()`` at capture; a source adds the inlet's
+``time_correction()`` (liblsl's estimate of the sender's clock against this machine's) and the offset
+of the recorder's ``clock`` from ``pylsl.local_clock()`` (measured at every poll). Host times are so
+capture times on the recorder's clock; the raw timestamps are the device times.
 
 Network: liblsl finds streams by multicast and broadcast within the scope its configuration file
-(named by ``LSLAPICFG``, else ``lsl_api.cfg``) sets, read once per process at its first use; hara
-sets none. pylsl is imported when a class here is first used.
+(``LSLAPICFG``, else ``lsl_api.cfg``) sets, read once per process at first use; hara sets none.
 """
 
 from __future__ import annotations
@@ -127,12 +122,10 @@ class MocapChannelMap:
 
     Attributes
     ----------
-    object_columns : ndarray of intp, shape (N, 7)
-        Per scene object and pose component (x, y, z, qx, qy, qz, qw), its channel; -1 where the
-        stream lacks the object.
-    joint_columns : ndarray of intp, shape (J, 7)
-    headset_columns : ndarray of intp, shape (7,), or None
-        The headset's channels when the scene has a headset.
+    object_columns, joint_columns : ndarray of intp, shape (N, 7) and (J, 7)
+        Per scene object (joint) and pose component (x, y, z, qx, qy, qz, qw), its channel; -1 where
+        the stream lacks it.
+    headset_columns : ndarray of intp, shape (7,), or None when the scene has no headset
     scale : ndarray, shape (C,)
         Per channel, the factor that makes it metres.
     missing : tuple of str
@@ -165,13 +158,8 @@ def mocap_channel_map(scene: Scene, labels: Sequence[str | None], *, objects: Se
                       units: Sequence[str | None] | None = None) -> MocapChannelMap:
     """Map the channels of a motion-capture stream to the scene's objects, joints and headset by name.
 
-    Parameters
-    ----------
-    scene : Scene
-    labels : sequence of str, length C
-    objects, types, units : sequence of str, length C, optional
-        The channels' XDF MoCap metadata; where ``objects`` and ``types`` name a channel's object and
-        pose component they win over its label.
+    ``labels`` and the XDF metadata ``objects``, ``types``, ``units`` have one entry per channel;
+    where ``objects`` and ``types`` name a channel's object and component they win over its label.
 
     Raises
     ------
@@ -270,7 +258,8 @@ def pupil_gaze_from_relay(samples: npt.ArrayLike, timestamps_s: npt.ArrayLike, l
         When a 3D gaze channel (confidence, gaze_point_3d, eye_center, gaze_normal) is missing.
     """
     columns = _label_columns(labels, PUPIL_RELAY_CHANNELS[:18])
-    absent = [label for label, col in zip(PUPIL_RELAY_CHANNELS, columns, strict=False) if col < 0 and label in _PUPIL_3D]
+    absent = [label for label, col in zip(PUPIL_RELAY_CHANNELS, columns, strict=False)
+              if col < 0 and label in _PUPIL_3D]
     if absent:
         raise HaraInputError(f"A stream of Pupil's LSL relay needs the channels {', '.join(absent)}.")
     values = np.asarray(samples, dtype=np.float64).reshape(-1, len(labels))
@@ -304,7 +293,19 @@ def _timestamps(times_s: npt.ArrayLike) -> tuple[FloatArray, bool]:
     return times.reshape(-1), times.ndim == 0
 
 
-class _Outlet:
+class _Closing:
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
+
+
+class _Outlet(_Closing):
     """An LSL outlet of float channels with XDF channel metadata."""
 
     def __init__(self, name: str, stream_type: str, channels: Sequence[dict[str, str]], rate_hz: float,
@@ -339,26 +340,12 @@ class _Outlet:
         """Withdraw the stream."""
         self._outlet = None
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
-                 trace: TracebackType | None) -> None:
-        self.close()
-
 
 class MocapOutlet(_Outlet):
     """Publishes a scene's motion capture in the layout of the module docstring (as LSL's OptiTrack app).
 
-    Parameters
-    ----------
-    scene : Scene
-    name : str
-        The stream's name.
-    source_id : str, optional
-        What inlets recover the stream by after a restart; by default ``hara-mocap:<name>:<scene>``.
-    rate_hz : float
-        The nominal frame rate.
+    ``source_id`` is what inlets recover the stream by after a restart (by default
+    ``hara-mocap:<name>:<scene name>``); ``rate_hz`` the nominal frame rate.
 
     Raises
     ------
@@ -371,7 +358,8 @@ class MocapOutlet(_Outlet):
         self.scene = scene
         channels = [{"label": f"{owner}_{component}", "object": owner, "type": kind,
                      "unit": "meters" if kind.startswith("Position") else "normalized"}
-                    for owner in _pose_names(scene) for component, kind in zip(POSE_COMPONENTS, POSE_TYPES, strict=True)]
+                    for owner in _pose_names(scene)
+                    for component, kind in zip(POSE_COMPONENTS, POSE_TYPES, strict=True)]
         super().__init__(name, MOCAP_TYPE, channels, rate_hz, "float32",
                          source_id if source_id is not None else f"hara-mocap:{name}:{scene.name}")
 
@@ -411,11 +399,7 @@ class GazeOutlet(_Outlet):
     stream carries hara's gaze in the world frame, so its channels have labels of their own:
     ``origin_*`` and ``far_point_*`` (metres, ``coordinate_system`` world) and ``confidence``.
 
-    Parameters
-    ----------
-    name : str
-    source_id : str, optional
-        By default ``hara-gaze:<name>``.
+    ``source_id`` is by default ``hara-gaze:<name>``.
     """
 
     def __init__(self, name: str = "hara-gaze", *, source_id: str | None = None) -> None:
@@ -479,27 +463,28 @@ def _listing(labels: Sequence[str]) -> str:
     return (", ".join(labels[:12]) or "none labelled") + (", ..." if len(labels) > 12 else "")
 
 
-class _LslSource:
+class _LslSource(_Closing):
     """A resolved LSL inlet with hara's clock conversion and counters (what both sources share).
 
-    The constructor resolves the stream (within ``timeout_s``, like every wait of the
-    construction) and reads its full description; :meth:`_open` subscribes and takes liblsl's
-    first clock offset estimate.
+    The constructor finds the stream within ``timeout_s`` and reads its full description; then
+    :meth:`_open` subscribes and takes liblsl's first clock offset estimate, these answers
+    within a second ``timeout_s`` from when it was found.
     """
 
     def __init__(self, name: str, *, clock: Callable[[], float], timeout_s: float, what: str) -> None:
         lsl = _pylsl()
         self._lsl, self.clock, self.name, self.timeout_s = lsl, clock, name, timeout_s
+        found = _resolve(lsl, name, timeout_s, what)
         self._deadline = time.monotonic() + timeout_s
-        self._inlet: Any = lsl.StreamInlet(_resolve(lsl, name, timeout_s, what), max_buflen=30, recover=True)
+        self._inlet: Any = lsl.StreamInlet(found, max_buflen=30, recover=True)
+        if found.channel_format() == lsl.cf_string:
+            self._fail(f"The LSL stream {name!r} carries text; hara reads numeric {what} streams.")
         self.info = self._call(lambda left: self._inlet.info(timeout=left))
         self.channel_labels = tuple(_channel_field(self.info, "label"))
         self.nominal_rate_hz = float(self.info.nominal_srate())
         self._counts = {"received": 0, "dropped": 0, "bad": 0}
         self._correction_s, self._last_stamp = 0.0, -math.inf
         self._buffer = np.empty((_MAX_CHUNK, len(self.channel_labels)), dtype=self._inlet.np_dtype)
-        if self.info.channel_format() == lsl.cf_string:
-            self._fail(f"The LSL stream {name!r} carries text; hara reads numeric {what} streams.")
 
     def _fail(self, message: str) -> NoReturn:
         self.close()
@@ -574,22 +559,15 @@ class _LslSource:
             self._inlet.close_stream()
         self._inlet = None
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
-                 trace: TracebackType | None) -> None:
-        self.close()
-
 
 class LslMocapSource(_LslSource):
     """A motion-capture LSL stream as the recorder's :class:`~hara.capture.recorder.MocapSource`.
 
-    Resolves the stream named ``name`` (where liblsl's configuration reaches), maps its channels
-    to the scene (see the module docstring) and hands out :class:`MocapFrames`: host times on
-    ``clock``, frame numbers counted on the stream's nominal rate (a gap of k frame periods is
-    k - 1 dropped frames), the LSL timestamps as device times, and the headset's poses when the
-    scene has a headset.
+    Resolves the stream named ``name`` (the first of that name to answer, where liblsl's
+    configuration reaches), maps its channels to the scene (see the module docstring) and hands
+    out :class:`MocapFrames`: host times on ``clock``, frame numbers counted on the stream's
+    nominal rate (a gap of k frame periods is k - 1 dropped frames), the LSL timestamps as device
+    times, and the headset's poses when the scene has a headset.
 
     Parameters
     ----------
@@ -598,7 +576,8 @@ class LslMocapSource(_LslSource):
     clock : callable
         The recorder's clock (seconds, monotonic).
     timeout_s : float
-        Longest wait for the stream to be found, to answer, and to give a first clock offset.
+        Longest wait for the stream to be found, and again for its answers (description,
+        subscription, liblsl's first clock offset estimate).
 
     Attributes
     ----------
@@ -659,11 +638,8 @@ class LslGazeSource(_LslSource):
 
     Parameters
     ----------
-    name : str
-    clock : callable
-        The recorder's clock.
-    timeout_s : float
-        Longest wait for the stream to be found, to answer, and to give a first clock offset.
+    name, clock, timeout_s
+        As for :class:`LslMocapSource`.
     scene : Scene, optional
         Needed for Pupil's relay.
     wait_s : float

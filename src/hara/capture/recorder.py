@@ -235,9 +235,10 @@ class Recorder:
         taken = 0
         if len(frames):
             times = frames.host_times_s - self.start_s
-            # Frame times must increase: a frame that arrived no later than one before it is dropped.
+            # Frame times must increase from the start: a frame stamped before the start or no later than
+            # one before it is dropped.
             before = np.maximum.accumulate(np.concatenate([[self._last_time_s], times]))[:-1]
-            keep = times > before
+            keep = (times > before) & (times >= 0.0)  # no backlog from before the start
             if keep.any():
                 times = times[keep]
                 self.writer.append_frames(times, frames.object_poses[keep], frames.joint_poses[keep],
@@ -251,6 +252,11 @@ class Recorder:
                 taken += int(times.size)
         if self.gaze is not None:
             samples = self.gaze.poll(self.track)
+            if len(samples):
+                after = samples.host_times_s >= self.start_s  # no backlog from before the start
+                samples = GazeSamples(*(None if part is None else part[after] for part in (
+                    samples.host_times_s, samples.origins, samples.far_points, samples.confidence,
+                    samples.device_times_s)))  # type: ignore[arg-type]
             if len(samples):
                 times = samples.host_times_s - self.start_s
                 self.writer.append_gaze(times, samples.origins, samples.far_points, samples.confidence,

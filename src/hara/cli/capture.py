@@ -87,6 +87,8 @@ def source_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Multiple of real time (0: as fast as possible)."),
         click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
                      help="Stop after this many seconds [default: run until Ctrl-C]."),
+        click.option("--lsl", "lsl", is_flag=True,
+                     help="Also publish the session as Lab Streaming Layer outlets 'hara-mocap' and 'hara-gaze'."),
     ]
     for option in reversed(options):
         func = option(func)
@@ -155,6 +157,67 @@ def _pupil_server(recording: Any, *, host: str, port: int, speed: float) -> Any:
     return PupilServer(LoopedGaze(feed, recording.duration_s), host=host, port=port, speed=speed)
 
 
+class LslPublisher:
+    """Streams a session as Lab Streaming Layer outlets (motion capture, and gaze when it has any), paced
+    at ``speed`` times real time and looped, on a thread of its own: what `hara serve ... --lsl` adds."""
+
+    def __init__(self, recording: Any, *, speed: float, mocap_name: str = "hara-mocap",
+                 gaze_name: str = "hara-gaze") -> None:
+        self.recording = recording
+        self.speed = speed
+        self.names = (mocap_name, gaze_name)
+        self.frames_pushed = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> LslPublisher:
+        from hara.capture.lsl import GazeOutlet, MocapOutlet
+
+        self._mocap = MocapOutlet(self.recording.scene, self.names[0])
+        self._gaze = GazeOutlet(self.names[1]) if len(self.recording.gaze) else None
+        self._thread = threading.Thread(target=self._run, name="hara-lsl-publisher", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        import numpy as np
+
+        from hara.capture.lsl import lsl_clock
+
+        recording, gaze = self.recording, self.recording.gaze
+        lap_s = recording.duration_s
+        start_lsl, start = lsl_clock(), time.monotonic()
+        lap, frame, sample = 0, 0, 0
+        while not self._stop.is_set():
+            elapsed = (time.monotonic() - start) * self.speed if self.speed > 0 else np.inf
+            session_now = recording.times_s[0] + elapsed - lap * lap_s
+            frames_due = int(np.searchsorted(recording.times_s, session_now, side="right"))
+            rows = slice(frame, frames_due)
+            if frames_due > frame:
+                stamps = start_lsl + (recording.times_s[rows] + lap * lap_s) / max(self.speed, 1e-9)
+                self._mocap.push(stamps, recording.object_poses[rows], recording.joint_poses[rows])
+                self.frames_pushed += frames_due - frame
+                frame = frames_due
+            if self._gaze is not None:
+                due = int(np.searchsorted(gaze.times_s, session_now, side="right"))
+                if due > sample:
+                    part = slice(sample, due)
+                    stamps = start_lsl + (gaze.times_s[part] + lap * lap_s) / max(self.speed, 1e-9)
+                    self._gaze.push(stamps, gaze.origins[part], gaze.far_points[part], gaze.confidence[part])
+                    sample = due
+            if frame >= len(recording):
+                lap, frame, sample = lap + 1, 0, 0
+            self._stop.wait(0.004)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        self._mocap.close()
+        if self._gaze is not None:
+            self._gaze.close()
+
+
 def _serve(servers: list[Any], describe: Callable[[], str], duration_s: float | None) -> None:
     show = status_printer()
     with stop_on_signals() as stop:
@@ -185,7 +248,7 @@ def serve() -> None:
 @source_options
 @natnet_server_options
 def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
-                 speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
+                 speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                  multicast_group: str | None, interface: str | None, natnet_version: str) -> None:
     """A stand-in Motive: answers NatNet's command port and streams frames in real time (or --speed X)."""
     _parse_version(natnet_version)
@@ -196,8 +259,15 @@ def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | N
     say(f"stand-in Motive on {host}: command port {command_port}, data port {data_port}, "
         f"{recording.frame_rate_hz:.0f} Hz x {speed:g}, {len(recording.scene.objects)} rigid bodies, "
         f"{len(recording.scene.skeleton.joints)} bones; Ctrl-C stops")
-    _serve([server], lambda: f"NatNet: {server.frames_sent} frames sent to {len(server.clients)} client(s)",
-           duration_s)
+    _serve([server, *_lsl_publishers(recording, lsl, speed)],
+           lambda: f"NatNet: {server.frames_sent} frames sent to {len(server.clients)} client(s)", duration_s)
+
+
+def _lsl_publishers(recording: Any, lsl: bool, speed: float) -> list[LslPublisher]:
+    if not lsl:
+        return []
+    say("publishing Lab Streaming Layer outlets 'hara-mocap' and 'hara-gaze'")
+    return [LslPublisher(recording, speed=speed)]
 
 
 @serve.command("pupil")
@@ -206,12 +276,13 @@ def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | N
 @click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
               help="Pupil Remote's port (Pupil Capture's default: 50020).")
 def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
-                speed: float, duration_s: float | None, host: str, port: int) -> None:
+                speed: float, duration_s: float | None, lsl: bool, host: str, port: int) -> None:
     """A stand-in Pupil Capture: answers Pupil Remote and publishes 3D gaze in Pupil's format and clock."""
     recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
     server = _pupil_server(recording, host=host, port=port, speed=speed)
     say(f"stand-in Pupil Capture on {host}: Pupil Remote port {port}; Ctrl-C stops")
-    _serve([server], lambda: f"Pupil: {server.published} gaze samples published", duration_s)
+    _serve([server, *_lsl_publishers(recording, lsl, speed)],
+           lambda: f"Pupil: {server.published} gaze samples published", duration_s)
 
 
 @serve.command("both")
@@ -220,7 +291,7 @@ def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | No
 @click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
               help="Pupil Remote's port.")
 def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
-               speed: float, duration_s: float | None, host: str, command_port: int, data_port: int,
+               speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                multicast_group: str | None, interface: str | None, natnet_version: str, port: int) -> None:
     """Both stand-ins on one clock: Motive (NatNet) and Pupil Capture streaming the same session."""
     _parse_version(natnet_version)
@@ -230,12 +301,15 @@ def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | Non
                             speed=speed)
     pupil = _pupil_server(recording, host=host, port=port, speed=speed)
     say(f"stand-in Motive on {host}:{command_port}/{data_port} and Pupil Capture on {host}:{port}; Ctrl-C stops")
-    _serve([natnet, pupil], lambda: f"NatNet: {natnet.frames_sent} frames sent to {len(natnet.clients)} client(s) | "
+    _serve([natnet, pupil, *_lsl_publishers(recording, lsl, speed)], lambda: f"NatNet: {natnet.frames_sent} frames sent to {len(natnet.clients)} client(s) | "
                                     f"Pupil: {pupil.published} gaze samples published", duration_s)
 
 
 @app.command()
-@click.option("--natnet", "natnet_host", required=True, help="Motive's address (or the stand-in's: 127.0.0.1).")
+@click.option("--natnet", "natnet_host", default=None, help="Motive's address (or the stand-in's: 127.0.0.1).")
+@click.option("--lsl", "lsl_names", multiple=True,
+              help="Record Lab Streaming Layer streams instead of NatNet: the motion-capture stream's name, "
+                   "then (repeat --lsl) the gaze stream's; needs --scene.")
 @click.option("--command-port", type=click.IntRange(1, 65535), default=1510, show_default=True)
 @click.option("--data-port", type=click.IntRange(1, 65535), default=1511, show_default=True)
 @click.option("--multicast", "multicast_group", default=None,
@@ -258,23 +332,39 @@ def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | Non
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="The new session file (HDF5).")
 @click.option("--force", is_flag=True, help="Overwrite the session file if it exists.")
-def record(natnet_host: str, command_port: int, data_port: int, multicast_group: str | None, local_ip: str,
-           natnet_version: str, pupil_address: str | None, min_confidence: float, scene_file: Path | None,
-           duration_s: float | None, connect_timeout: float, out_path: Path, force: bool) -> None:
-    """Record motion capture from Motive (NatNet), and gaze from Pupil Capture, into a session file.
+def record(natnet_host: str | None, lsl_names: tuple[str, ...], command_port: int, data_port: int,
+           multicast_group: str | None, local_ip: str, natnet_version: str, pupil_address: str | None,
+           min_confidence: float, scene_file: Path | None, duration_s: float | None, connect_timeout: float,
+           out_path: Path, force: bool) -> None:
+    """Record motion capture from Motive (NatNet) or LSL, and gaze from Pupil Capture or LSL, into a session file.
 
     One host clock stamps every frame; the file is flushed at least once a second, so a crash
     loses at most the last second. Ctrl-C or SIGTERM stops cleanly.
     """
-    from hara.capture.natnet.client import NatNetClient
-    from hara.capture.recorder import Recorder
-    from hara.capture.sources import NatNetMocap, PupilGaze, scene_from_definitions
-    from hara.recording_file import RecordingWriter
     from hara.scene import load_scene
 
     if out_path.exists() and not force:
         raise HaraInputError(f"{out_path}: already exists; pass --force to overwrite it.")
+    if (natnet_host is None) == (not lsl_names):
+        raise HaraInputError("Say where motion capture comes from: --natnet HOST or --lsl NAME (one of them).")
     scene = load_scene(scene_file) if scene_file is not None else None
+    if lsl_names:
+        _record_lsl(lsl_names, scene, pupil_address=pupil_address, duration_s=duration_s, out_path=out_path,
+                    force=force, timeout_s=connect_timeout)
+        return
+    assert natnet_host is not None
+    _record_natnet(natnet_host, scene, command_port=command_port, data_port=data_port,
+                   multicast_group=multicast_group, local_ip=local_ip, natnet_version=natnet_version,
+                   pupil_address=pupil_address, min_confidence=min_confidence, duration_s=duration_s,
+                   connect_timeout=connect_timeout, out_path=out_path, force=force)
+
+
+def _record_natnet(natnet_host: str, scene: Any, *, command_port: int, data_port: int, multicast_group: str | None,
+                   local_ip: str, natnet_version: str, pupil_address: str | None, min_confidence: float,
+                   duration_s: float | None, connect_timeout: float, out_path: Path, force: bool) -> None:
+    from hara.capture.natnet.client import NatNetClient
+    from hara.capture.sources import NatNetMocap, PupilGaze, scene_from_definitions
+
     client = NatNetClient(natnet_host, command_port=command_port, data_port=data_port, local_ip=local_ip,
                           multicast_group=multicast_group, version=_parse_version(natnet_version), on_event=say)
     pupil = _pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
@@ -303,16 +393,49 @@ def record(natnet_host: str, command_port: int, data_port: int, multicast_group:
                 say("the scene names no gaze headset (gaze.headset): Pupil's gaze is taken as world coordinates")
             gaze = PupilGaze(pupil, scene)
             metadata["pupil_capture"] = str(pupil_address)
-        show = status_printer()
-        with RecordingWriter(out_path, scene, source="natnet", metadata=metadata, force=force,
-                             device_clocks=True) as writer, \
-                stop_on_signals() as stop:
-            recorder = Recorder(writer, NatNetMocap(client, scene), gaze, clock=client.clock)
-            status = recorder.run(duration_s=duration_s, stop=stop, on_status=lambda s: show(s.line()))
+        _run_recorder(out_path, scene, "natnet", metadata, NatNetMocap(client, scene), gaze, clock=client.clock,
+                      duration_s=duration_s, force=force)
     finally:
         client.stop()
         if pupil is not None:
             pupil.stop()
+
+
+def _record_lsl(names: tuple[str, ...], scene: Any, *, pupil_address: str | None, duration_s: float | None,
+                out_path: Path, force: bool, timeout_s: float) -> None:
+    from hara.capture.lsl import LslGazeSource, LslMocapSource
+
+    if scene is None:
+        raise HaraInputError("Recording Lab Streaming Layer streams needs the scene they carry: give --scene SCENE.yaml.")
+    if len(names) > 2:
+        raise HaraInputError(f"--lsl takes the motion-capture stream and at most one gaze stream. Got {len(names)}: "
+                             f"{', '.join(names)}.")
+    if pupil_address is not None:
+        raise HaraInputError("With --lsl, name the gaze stream with a second --lsl, not --pupil.")
+    clock = time.monotonic
+    mocap = LslMocapSource(names[0], scene, clock=clock, timeout_s=timeout_s)
+    gaze = LslGazeSource(names[1], clock=clock, timeout_s=timeout_s, scene=scene) if len(names) > 1 else None
+    if mocap.channels.missing:
+        say(f"the stream {names[0]!r} carries no channels for {', '.join(mocap.channels.missing)}: recorded as untracked")
+    try:
+        _run_recorder(out_path, scene, "lsl", {"lsl_streams": ", ".join(names)}, mocap, gaze, clock=clock,
+                      duration_s=duration_s, force=force)
+    finally:
+        mocap.close()
+        if gaze is not None:
+            gaze.close()
+
+
+def _run_recorder(out_path: Path, scene: Any, source: str, metadata: dict[str, str], mocap: Any, gaze: Any, *,
+                  clock: Callable[[], float], duration_s: float | None, force: bool) -> None:
+    from hara.capture.recorder import Recorder
+    from hara.recording_file import RecordingWriter
+
+    show = status_printer()
+    with RecordingWriter(out_path, scene, source=source, metadata=metadata, force=force, device_clocks=True) as writer, \
+            stop_on_signals() as stop:
+        recorder = Recorder(writer, mocap, gaze, clock=clock)
+        status = recorder.run(duration_s=duration_s, stop=stop, on_status=lambda s: show(s.line()))
     click.echo("", err=True)
     gaze_part = "" if status.gaze is None else f", {status.gaze_samples} gaze samples"
     click.echo(f"wrote {out_path}: {status.frames} frames in {status.elapsed_s:.1f} s{gaze_part}, "
