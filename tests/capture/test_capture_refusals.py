@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from hara_testing import run_cli
 from test_capture_cli import free_ports
+
+from hara_testing import run_cli
 
 
 def test_record_without_an_answer_names_the_address_and_the_fix(capsys, tmp_path):
