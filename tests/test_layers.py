@@ -123,7 +123,7 @@ ALLOWED: dict[str, set[str]] = {
     "models": BASE | {"features", "data"},
     "anticipation": BASE | {"features", "data", "models"},
     "smoothing": BASE,
-    "recognition": BASE | {"features", "data", "models", "smoothing"},
+    "recognition": BASE | {"features", "data", "models", "smoothing", "anticipation"},
     "viz": BASE,
     "evaluation": BASE | {"features", "data", "models", "anticipation", "smoothing", "recognition", "viz", "sim"},
 }

@@ -14,6 +14,7 @@ in memory gets the same checks as a file reader.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from numpy.typing import NDArray
 from hara import __version__
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
+from hara.recording import Recording
 
 FORMAT_NAME = "hara-predictions"
 FORMAT_VERSION = 1
@@ -357,6 +359,21 @@ class Predictions:
             anticipation=None if self.anticipation is None else self.anticipation.window(start_s, end_s),
         )
 
+    def check_session(self, recording: Recording, *, source: str) -> None:
+        """Refuse predictions made for another session: another scene, or (for files that carry one,
+        as ``hara predict`` writes them) another session fingerprint.
+
+        Raises
+        ------
+        HaraInputError
+            Naming ``source`` and what differs.
+        """
+        self.check_scene(recording.scene.object_names, recording.scene.skeleton.joints, source=source)
+        made_for = self.metadata.get("session_fingerprint")
+        if made_for is not None and made_for != session_fingerprint(recording):
+            raise HaraInputError(f"{source}: the predictions were made for another session ({self.session or '?'}: "
+                                 f"{made_for}); this one is {session_fingerprint(recording)}.")
+
     def check_scene(self, object_names: tuple[str, ...], joint_names: tuple[str, ...], *, source: str) -> None:
         """Refuse predictions whose anticipation refers to other objects or joints than the session's.
 
@@ -373,6 +390,18 @@ class Predictions:
                     f"{source}: the predictions were made for the {what} {list(ours)}, "
                     f"but the session has {list(theirs)}."
                 )
+
+
+def session_fingerprint(recording: Recording) -> str:
+    """What tells one session from another: its frame count, time span, and a digest of a few frames'
+    poses (as a file stores them, float32), so two simulated sessions of one length differ too."""
+    times = recording.times_s
+    first, last = (float(times[0]), float(times[-1])) if times.size else (0.0, 0.0)
+    rows = np.unique(np.linspace(0, max(times.size - 1, 0), 16).astype(np.int64)) if times.size else np.zeros(0, int)
+    digest = hashlib.sha256()
+    for poses in (recording.object_poses[rows], recording.joint_poses[rows]):
+        digest.update(np.ascontiguousarray(poses, dtype=np.float32).tobytes())
+    return f"{times.size} frames, {first:.4f}-{last:.4f} s, poses {digest.hexdigest()[:12]}"
 
 
 # --------------------------------------------------------------------------------------

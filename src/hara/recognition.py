@@ -20,11 +20,13 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.data.datasets import Dataset
+from hara.anticipation.anticipator import Anticipator, RankedSteps, seed_for_time
+from hara.data.datasets import Dataset, ProgressCallback
 from hara.data.inputs import input_window
 from hara.errors import HaraInputError
+from hara.features.frames import uniform_sample_times
 from hara.models.base import Recognizer
-from hara.predictions import Recognition
+from hara.predictions import Predictions, Recognition, session_fingerprint
 from hara.recording import Recording
 from hara.smoothing import HmmSmoother, OnlineSmoother
 
@@ -98,9 +100,77 @@ def smoother_for(train: Dataset, *, temperature: float = 1.0) -> HmmSmoother:
                                  temperature=temperature)
 
 
+def smoother_for_model(model: Recognizer, *, temperature: float = 1.0) -> HmmSmoother:
+    """The HMM of the label transitions counted in ``model``'s training data (stored in its file).
+
+    Raises
+    ------
+    HaraInputError
+        When the model was trained without stretches of consecutive samples, or by a hara
+        that did not store them (train it again).
+    """
+    stored = getattr(model, "label_transitions_", None)
+    if stored is None:
+        raise HaraInputError(f"The model {model.name!r} carries no label transitions to smooth with (trained on "
+                             "data without consecutive samples, or by an older hara): train it again, or use "
+                             "--smooth none.")
+    return HmmSmoother.from_counts(stored[0], stored[1], temperature=temperature)
+
+
+#: How predictions are smoothed: the online filter (what a live stream gets), Viterbi, or not at all.
+SMOOTHING = ("online", "viterbi", "none")
+#: Sample times scored at once by :func:`predict_recording` (bounds the memory of long sessions).
+PREDICT_BLOCK = 3000
+
+
+def predict_recording(model: Recognizer, recording: Recording, *, rate_hz: float = 10.0, smooth: str = "online",
+                      anticipator: Anticipator | None = None, every_s: float = 1.0,
+                      progress: ProgressCallback | None = None, session: str = "") -> Predictions:
+    """What ``hara predict`` writes for one session, labeled or not: recognition at ``rate_hz``, smoothed
+    with the model's own HMM, and (with an anticipator) anticipations every ``every_s`` seconds.
+
+    Raises
+    ------
+    HaraInputError
+        For an unknown smoothing, a model without label transitions when smoothing, a session
+        without frames, or one the model does not fit.
+    """
+    if smooth not in SMOOTHING:
+        raise HaraInputError(f"Unknown smoothing {smooth!r}; the choices are {', '.join(SMOOTHING)}.")
+    if len(recording) == 0:
+        raise HaraInputError("The session has no frames to predict on.")
+    times = uniform_sample_times(recording, rate_hz)
+    smoother: Smoother = None
+    if smooth != "none":
+        hmm = smoother_for_model(model)
+        smoother = hmm.online(score_kind=model.score_kind) if smooth == "online" else hmm
+    parts = []
+    for start in range(0, times.size, PREDICT_BLOCK):
+        parts.append(recognize(model, recording, times[start:start + PREDICT_BLOCK]).scores)
+        if progress is not None:
+            progress(min(start + PREDICT_BLOCK, times.size), times.size)
+    recognition = label_scores(times, np.concatenate(parts), score_kind=model.score_kind, smoother=smoother)
+    anticipation = None
+    if anticipator is not None:
+        when = uniform_sample_times(recording, 1.0 / every_s)
+        ranked = RankedSteps(when.size, anticipator.top_k, anticipator.times_s.size)
+        for row, t in enumerate(when):
+            ranked.add(row, anticipator.anticipate(recording, float(t), seed=seed_for_time(t)))
+        anticipation = ranked.series(when, anticipator.times_s)
+    metadata = {"smooth": smooth, "rate_hz": f"{rate_hz:g}", "session_fingerprint": session_fingerprint(recording)}
+    if anticipator is not None:
+        metadata.update({"horizon_s": f"{anticipator.horizon_s:g}", "anticipation_every_s": f"{every_s:g}",
+                         "anticipation_scorer": anticipator.model.name})
+    return Predictions(vocabulary=model.vocabulary_, model=model.name, recognition=recognition,
+                       anticipation=anticipation, object_names=recording.scene.object_names,
+                       joint_names=recording.scene.skeleton.joints,
+                       score_kind=model.score_kind, session=session, metadata=metadata)
+
+
 def live_window(recording: Recording, time_s: float, model: Recognizer) -> Recording:
     """The stretch of ``recording`` that ``model``'s inputs at ``time_s`` read: what a live source must keep."""
     return input_window(recording, time_s, model.input_kind.reach_s)
 
 
-__all__ = ["Smoother", "label_scores", "live_window", "recognize", "smoother_for"]
+__all__ = ["SMOOTHING", "Smoother", "label_scores", "live_window", "predict_recording", "recognize", "smoother_for",
+           "smoother_for_model"]

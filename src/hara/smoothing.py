@@ -38,6 +38,11 @@ def transition_counts(runs: Sequence[npt.ArrayLike], labels: int) -> IntArray:
     return counts
 
 
+def start_counts(runs: Sequence[npt.ArrayLike], labels: int) -> IntArray:
+    """How often each label starts a run, shape (L,)."""
+    return np.bincount([int(np.asarray(r)[0]) for r in runs if np.asarray(r).size], minlength=labels).astype(np.int64)
+
+
 def log_emissions(scores: npt.ArrayLike, *, score_kind: str, temperature: float = 1.0) -> FloatArray:
     """Per-label log-likelihoods from scores (S, L): log p, or log-softmax(scores / temperature).
 
@@ -155,10 +160,27 @@ class HmmSmoother:
         """
         if not runs:
             raise HaraInputError("Smoothing needs training labels to count transitions in; got no runs.")
-        counts = transition_counts(runs, labels).astype(np.float64) + 1.0
-        transition = counts / counts.sum(axis=1, keepdims=True)
-        first = np.bincount([int(np.asarray(r)[0]) for r in runs if np.asarray(r).size], minlength=labels) + 1.0
-        return cls(np.log(transition), np.log(first / first.sum()), temperature)
+        return cls.from_counts(transition_counts(runs, labels), start_counts(runs, labels), temperature=temperature)
+
+    @classmethod
+    def from_counts(cls, transitions: npt.ArrayLike, starts: npt.ArrayLike, *, temperature: float = 1.0) -> HmmSmoother:
+        """The HMM of counted transitions (L, L) ``[from, to]`` and first labels (L,), add-one smoothed.
+
+        Raises
+        ------
+        HaraInputError
+            When the counts are not (L, L) and (L,) non-negative numbers.
+        """
+        counts = np.asarray(transitions, dtype=np.float64)
+        first = np.asarray(starts, dtype=np.float64)
+        labels = first.size
+        if counts.shape != (labels, labels) or first.ndim != 1 or not np.all(np.isfinite(counts)) \
+                or not np.all(np.isfinite(first)) or counts.min(initial=0) < 0 or first.min(initial=0) < 0:
+            raise HaraInputError(f"Label transition counts must be (L, L) and start counts (L,), non-negative. "
+                                 f"Got shapes {counts.shape} and {first.shape} instead.")
+        counts = counts + 1.0
+        first = first + 1.0
+        return cls(np.log(counts / counts.sum(axis=1, keepdims=True)), np.log(first / first.sum()), temperature)
 
     def smooth(self, scores: npt.ArrayLike, *, score_kind: str) -> IntArray:
         """Smoothed labels of one stretch of consecutive samples, shape (S,)."""

@@ -27,6 +27,7 @@ from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.data.inputs import ModelInputs, input_window
 from hara.errors import HaraInputError
 from hara.models.base import Recognizer
+from hara.predictions import AnticipationSeries
 from hara.recording import Recording
 
 FloatArray = NDArray[np.float64]
@@ -288,6 +289,39 @@ class Anticipator:
             ))
         return Anticipation(time_s=state.time_s, horizon_s=self.horizon_s, ranked=tuple(ranked),
                             trajectories=trajectories, label_ids=ids, scores=scores)
+
+
+class RankedSteps:
+    """The ranked futures of many anticipation steps as arrays, filled one step at a time.
+
+    What a predictions file stores (:class:`hara.predictions.AnticipationSeries`): per step
+    the k best labels and scores, the object or joint each moves, and its poses.
+    """
+
+    def __init__(self, count: int, k: int, steps: int) -> None:
+        self.ids = np.full((count, k), -1, dtype=np.int64)
+        self.scores = np.full((count, k), np.nan)
+        self.objects = np.full((count, k), -1, dtype=np.int64)
+        self.joints = np.full((count, k), -1, dtype=np.int64)
+        self.poses = np.full((count, k, steps, 7), np.nan)
+
+    def add(self, row: int, result: Anticipation) -> None:
+        for rank, activity in enumerate(result.ranked):
+            self.ids[row, rank] = activity.label_id
+            self.scores[row, rank] = activity.score
+            if activity.object_poses is not None:
+                self.objects[row, rank] = activity.object_index
+                self.poses[row, rank] = activity.object_poses
+            elif activity.hand_poses is not None:
+                self.joints[row, rank] = activity.hand_index
+                self.poses[row, rank] = activity.hand_poses
+
+    def series(self, times_s: npt.ArrayLike, step_times_s: npt.ArrayLike) -> AnticipationSeries:
+        """The steps as a predictions file's anticipation part."""
+        return AnticipationSeries(times_s=np.asarray(times_s, dtype=np.float64),
+                                  step_times_s=np.asarray(step_times_s, dtype=np.float64),
+                                  label_ids=self.ids, scores=self.scores, object_index=self.objects,
+                                  joint_index=self.joints, trajectories=self.poses)
 
 
 def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> ModelInputs:

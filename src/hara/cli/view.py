@@ -41,8 +41,7 @@ def view(
     recording = read_recording(session)
     predictions = read_predictions(predictions_file) if predictions_file is not None else None
     if predictions is not None:
-        predictions.check_scene(recording.scene.object_names, recording.scene.skeleton.joints,
-                                source=str(predictions_file))
+        predictions.check_session(recording, source=str(predictions_file))
     if target.save_path is None:
         spawn_session_viewer(recording, predictions=predictions, heatmaps=heatmaps, max_rate_hz=max_rate_hz,
                              recording_name=session.name)
@@ -89,8 +88,7 @@ def snapshot(
     recording = read_recording(session)
     predictions = read_predictions(predictions_file) if predictions_file is not None else None
     if predictions is not None:
-        predictions.check_scene(recording.scene.object_names, recording.scene.skeleton.joints,
-                                source=str(predictions_file))
+        predictions.check_session(recording, source=str(predictions_file))
     save_snapshot(out, recording, time_s, force=force, predictions=predictions, window_s=window_s,
                   size_px=size_px, trail_s=trail_s, title=session.name, source=str(session))
     click.echo(f"wrote {out}")

@@ -25,8 +25,8 @@ from threadpoolctl import threadpool_limits
 from hara.anticipation.anticipator import (
     DEFAULT_HORIZON_S,
     DEFAULT_TOP_K,
-    Anticipation,
     Anticipator,
+    RankedSteps,
     seed_for_time,
 )
 from hara.anticipation.datadriven import future_rows
@@ -197,28 +197,6 @@ def limited_threads(threads: int | None) -> Iterator[None]:
             torch.set_num_threads(before)
 
 
-class _Ranked:
-    """The ranked trajectories of every step, filled one step at a time."""
-
-    def __init__(self, count: int, k: int, steps: int) -> None:
-        self.ids = np.full((count, k), -1, dtype=np.int64)
-        self.scores = np.full((count, k), np.nan)
-        self.objects = np.full((count, k), -1, dtype=np.int64)
-        self.joints = np.full((count, k), -1, dtype=np.int64)
-        self.poses = np.full((count, k, steps, 7), np.nan)
-
-    def add(self, row: int, result: Anticipation) -> None:
-        for rank, activity in enumerate(result.ranked):
-            self.ids[row, rank] = activity.label_id
-            self.scores[row, rank] = activity.score
-            if activity.object_poses is not None:
-                self.objects[row, rank] = activity.object_index
-                self.poses[row, rank] = activity.object_poses
-            elif activity.hand_poses is not None:
-                self.joints[row, rank] = activity.hand_index
-                self.poses[row, rank] = activity.hand_poses
-
-
 def _padded(ids: IntArray, k: int) -> IntArray:
     out = np.full(k, -1, dtype=np.int64)
     out[: min(k, ids.size)] = ids[:k]
@@ -257,7 +235,7 @@ def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str
     by_trajectory = np.full((len(samples), k), -1, dtype=np.int64)
     latency = np.zeros(len(samples))
     counts = np.zeros(len(samples), dtype=np.int64)
-    kept = _Ranked(len(samples), k, anticipator.times_s.size)
+    kept = RankedSteps(len(samples), k, anticipator.times_s.size)
     with limited_threads(threads):
         for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
             recording = sessions.get(int(session))

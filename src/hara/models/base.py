@@ -46,6 +46,7 @@ from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.models.container import ModelFile, read_model_file, write_model_file
 from hara.predictions import SCORE_KINDS
+from hara.smoothing import HmmSmoother, start_counts, transition_counts
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -103,6 +104,10 @@ class Recognizer(ABC):
         Training samples.
     training_ : dict
         Free JSON information about the training run (split, data folder, fit time, ...).
+    label_transitions_ : (ndarray (L, L), ndarray (L,)) or None
+        How often each label followed each other, and started a stretch, in the training
+        data (the HMM that smooths predictions, :func:`hara.recognition.smoother_for_model`);
+        None when the data had no stretches of consecutive samples.
     """
 
     #: Registry name, set by :func:`register`.
@@ -199,6 +204,7 @@ class Recognizer(ABC):
         self.input_spec_ = InputSpec.of(inputs)
         self.n_train_ = int(labels.size)
         self.training_: dict[str, Any] = {}
+        self.label_transitions_ = _label_transitions(dataset, len(vocabulary))
         self._fit(inputs, labels, validation=held_out, progress=progress)
         return self
 
@@ -314,6 +320,9 @@ class Recognizer(ABC):
             "training": self.training_,
             "state": state.config,
         }
+        transitions = getattr(self, "label_transitions_", None)
+        if transitions is not None:
+            config["label_transitions"] = {"counts": transitions[0].tolist(), "starts": transitions[1].tolist()}
         write_model_file(path, ModelFile(config=config, arrays=state.arrays, blobs=state.blobs), force=force)
 
     @classmethod
@@ -329,6 +338,16 @@ class Recognizer(ABC):
         if not isinstance(model, cls):
             raise HaraInputError(f"{path}: holds the model {model.name!r}, not a {cls.name or cls.__name__!r} model.")
         return model
+
+
+def _label_transitions(dataset: TrainingData, labels: int) -> tuple[IntArray, IntArray] | None:
+    """Transition counts (L, L) and run starts (L,) of the training labels, for smoothing predictions
+    later without the data; None when the data has no stretches of consecutive samples (``runs``)."""
+    runs = getattr(dataset, "runs", None)
+    if not callable(runs):
+        return None
+    stretches = [np.asarray(dataset.label_ids)[r] for r in runs()]
+    return transition_counts(stretches, labels), start_counts(stretches, labels)
 
 
 def predict_from_scores(scores: npt.ArrayLike) -> IntArray:
@@ -561,6 +580,18 @@ def load_model(path: str | Path) -> Recognizer:
     model.input_spec_ = spec
     model.n_train_ = int(config.get("n_train", 0))
     model.training_ = dict(config.get("training", {}))
+    model.label_transitions_ = None
+    if "label_transitions" in config:
+        try:
+            stored = config["label_transitions"]
+            counts = np.asarray(stored["counts"], dtype=np.int64)
+            starts = np.asarray(stored["starts"], dtype=np.int64)
+            HmmSmoother.from_counts(counts, starts)  # checks the shapes
+            if starts.size != len(vocabulary):
+                raise HaraInputError(f"they count {starts.size} labels, the model has {len(vocabulary)}")
+        except (KeyError, TypeError, ValueError, HaraInputError) as exc:
+            raise HaraInputError(f"{path}: the model's label transitions are malformed ({exc}).") from exc
+        model.label_transitions_ = (counts, starts)
     try:
         model._set_state(state, source=source)
     except HaraInputError as exc:
