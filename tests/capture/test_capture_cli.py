@@ -85,29 +85,44 @@ def test_record_from_the_stand_in_motive_gets_its_frames(session, tmp_path):
     assert info["frames"] == len(recorded)
 
 
+def wait_for(path: Path, text: str, timeout_s: float = 30.0) -> None:
+    """Wait until the file (a process's stderr) holds ``text``."""
+    deadline = time.monotonic() + timeout_s
+    while text not in path.read_text(errors="replace"):
+        assert time.monotonic() < deadline, f"{text!r} not seen in {path.read_text(errors='replace')!r}"
+        time.sleep(0.1)
+
+
 def test_a_stand_in_restarted_mid_recording_is_survived_and_the_gap_shows(session, tmp_path):
     command, data = free_ports(2)
-    out = tmp_path / "gap.h5"
+    out, log = tmp_path / "gap.h5", tmp_path / "record.log"
     server = hara("serve", "natnet", "--from", session, "--command-port", command, "--data-port", data)
-    recorder = hara("record", "--natnet", "127.0.0.1", "--command-port", command, "--data-port", data,
-                    "--duration", 9, "--out", out)
+    with log.open("w") as stderr:
+        recorder = subprocess.Popen([sys.executable, "-m", "hara", "record", "--natnet", "127.0.0.1", "--command-port",
+                                     str(command), "--data-port", str(data), "--duration", "12", "--out", str(out)],
+                                    stdout=subprocess.PIPE, stderr=stderr)
     try:
-        time.sleep(3.0)
+        wait_for(log, "connected to")
+        time.sleep(2.0)
         stop(server)
         time.sleep(2.5)  # Motive is away
         server = hara("serve", "natnet", "--from", session, "--command-port", command, "--data-port", data)
-        _, err = recorder.communicate(timeout=30)
-        assert recorder.returncode == 0, err.decode()
+        recorder.wait(timeout=40)
+        assert recorder.returncode == 0, log.read_text()
     finally:
         stop(server)
         if recorder.poll() is None:
-            stop(recorder)
-    assert "reconnect" in err.decode().lower() or "connected" in err.decode().lower()
+            recorder.kill()
+    said = log.read_text().lower()
+    assert "reconnect" in said or said.count("connected to") >= 2
     recorded = read_recording(out)
     gaps = np.diff(recorded.times_s)
     assert gaps.max() > 2.0  # the gap is in the file, not filled
-    assert recorded.times_s[-1] > 6.0  # and recording went on after it
-    assert os.path.getsize(out) > 0
+    assert recorded.times_s[-1] > recorded.times_s[np.argmax(gaps)] + 1.0  # and recording went on after it
+    info = json.loads(subprocess.run([sys.executable, "-m", "hara", "info", str(out), "--json"], capture_output=True,
+                                     timeout=60, check=True).stdout)
+    assert info["gaps"]["count"] >= 1 and info["gaps"]["longest_s"] > 2.0
+    assert max(v["tracked_fraction"] for v in info["objects"].values()) < 0.9  # the gap counts as untracked
 
 
 def test_serve_both_into_record_gives_mocap_and_gaze_at_their_rates(session, tmp_path):

@@ -304,6 +304,7 @@ def test_every_frame_arrives_with_the_recorded_poses(running, recording: Recordi
     assert [r.frame.timestamp_s for r in received] == recording.times_s.tolist()
     arrivals = np.array([r.host_time_s for r in received])
     assert np.all(np.diff(arrivals) >= 0) and arrivals[-1] - arrivals[0] > 0.1  # 240 frames at 1200 Hz
+    assert client.last_frame_s == arrivals[-1]
     assert any("connected to hara stand-in Motive" in e for e in events)
 
 

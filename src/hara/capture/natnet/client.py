@@ -27,6 +27,7 @@ answers, then counts a reconnection, says so, and asks for the model definitions
 
 from __future__ import annotations
 
+import ipaddress
 import select
 import socket
 import threading
@@ -108,6 +109,8 @@ class NatNetClient:
         The version frames are decoded in.
     frame_rate_hz : float or None
         The server's answer to ``"FrameRate"``.
+    last_frame_s : float or None
+        ``clock()`` at the newest frame's arrival; None before the first.
     frames_received, frames_dropped, frames_discarded, packets_bad, reconnects : int
         Frames decoded; frames missing from gaps in frame numbers; frames pushed out of a full
         queue; packets that did not decode; reconnections after a loss.
@@ -145,8 +148,8 @@ class NatNetClient:
                 raise HaraInputError(f"The NatNet client's {name} must be a positive number of seconds. Got {value!r}.")
         if multicast_group is not None:
             try:
-                is_group = socket.inet_aton(multicast_group)[0] >> 4 == 0xE
-            except OSError:
+                is_group = ipaddress.IPv4Address(multicast_group).is_multicast
+            except ValueError:
                 is_group = False
             if not is_group:
                 raise HaraInputError(
@@ -168,6 +171,7 @@ class NatNetClient:
         self.definitions_received = 0
         self.stream_version = self.version
         self.frame_rate_hz: float | None = None
+        self.last_frame_s: float | None = None
         self.frames_received = 0
         self.frames_dropped = 0
         self.frames_discarded = 0
@@ -383,6 +387,7 @@ class NatNetClient:
             self.frames_dropped += number - last - 1
         self._last_frame_number = number
         self.frames_received += 1
+        self.last_frame_s = arrival
         self._last_frame_s = now
         self._streaming = True
         if self._lost:  # frames came back before a server info (multicast, or a server that kept us)

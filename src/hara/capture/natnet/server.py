@@ -30,7 +30,8 @@ A ``"Bitstream,X.Y"`` request switches a unicast client (answer int32 0; 1 when 
 the bitstream-changed bit (3) of the next frame it gets; ``"Bitstream"`` answers the current one.
 
 Frames go out at ``feed.frame_rate_hz * speed`` on the wall clock (``speed=0``: as fast as the
-loop runs), each frame stamped with the server's clock (nanoseconds of ``time.monotonic_ns``; the
+loop runs; ``"FrameRate"`` still answers the feed's rate, the rate of the frames' timestamps),
+``"TimelineStop"`` and ``"TimelinePlay"`` pause and resume the stream, and each frame is stamped with the server's clock (nanoseconds of ``time.monotonic_ns``; the
 server info names the frequency). Sockets never block: a frame a client cannot take is dropped
 for that client and counted in ``send_failures``.
 """
@@ -116,6 +117,13 @@ def _requested_version(message: Connect) -> tuple[int, int]:
     return asked[0], asked[1]
 
 
+def _is_multicast_group(address: str) -> bool:
+    try:
+        return ipaddress.IPv4Address(address).is_multicast
+    except ValueError:
+        return False
+
+
 def _bind(host: str, port: int, what: str) -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -189,7 +197,7 @@ class NatNetServer:
                 "Multicast needs both a group and the address of the interface to send on. "
                 f"Got group {multicast_group!r} and interface {multicast_interface!r} instead."
             )
-        if multicast_group is not None and not ipaddress.IPv4Address(multicast_group).is_multicast:
+        if multicast_group is not None and not _is_multicast_group(multicast_group):
             raise HaraInputError(
                 f"A multicast group is an IPv4 address 224.0.0.0-239.255.255.255. Got {multicast_group!r}."
             )
@@ -242,6 +250,7 @@ class NatNetServer:
         self.data_port = self._data.getsockname()[1]
         self._stop.clear()
         self._finished.clear()
+        self._paused = False
         self._thread = threading.Thread(target=self._run, name="natnet-server", daemon=True)
         self._thread.start()
         return self
@@ -350,7 +359,12 @@ class NatNetServer:
     def _reply(self, message: Message, address: tuple[str, int], version: NatNetVersion = DEFAULT_VERSION) -> None:
         assert self._command is not None
         try:
-            self._command.sendto(encode(message, version), address)
+            packet = encode(message, version)
+        except NatNetEncodeError as error:  # e.g. model definitions beyond one datagram
+            self._say(f"cannot answer {address[0]}:{address[1]} with its {type(message).__name__}: {error}")
+            return
+        try:
+            self._command.sendto(packet, address)
         except OSError:
             self.send_failures += 1
 
