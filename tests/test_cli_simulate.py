@@ -41,3 +41,23 @@ def test_invalid_scenario_names_the_key_and_allowed_values(tmp_path, capsys):
     assert err.count("\n") == 1
     assert "scenario.yaml" in err and "'leed_s'" in err and "lead_s" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_simulate_writes_chunk_by_chunk_what_simulate_session_gives(tmp_path, capsys):
+    from hara.sim import simulate_session
+
+    out = tmp_path / "sim"
+    assert main(["simulate", "--minutes", "0.4", "--seed", "2", "--out", str(out)]) == 0
+    assert "session_000.h5 (0.4 min, 2880 frames)" in capsys.readouterr().out
+    written = read_recording(out / "session_000.h5")
+    expected = simulate_session(duration_s=24.0, seed=2)
+    as_stored = np.float32  # the file stores poses as float32
+    np.testing.assert_array_equal(written.times_s, expected.times_s)
+    np.testing.assert_array_equal(written.object_poses, expected.object_poses.astype(as_stored))
+    np.testing.assert_array_equal(written.joint_poses, expected.joint_poses.astype(as_stored))
+    np.testing.assert_array_equal(written.gaze.times_s, expected.gaze.times_s)
+    np.testing.assert_array_equal(written.gaze.far_points, expected.gaze.far_points.astype(as_stored))
+    assert written.labels is not None and expected.labels is not None
+    np.testing.assert_array_equal(written.labels.boundaries_s, expected.labels.boundaries_s)
+    np.testing.assert_array_equal(written.labels.label_ids, expected.labels.label_ids)
+    assert written.metadata == expected.metadata

@@ -27,11 +27,10 @@ def simulate(minutes: float, sessions: int, seed: int, out_dir: Path, scenario_f
 
     An actor walks between two tables and reaches, places, pours, drinks, opens, closes and
     scrubs, following random instructions as in the thesis's recordings; motion capture at
-    120 Hz and gaze at about 200 Hz with realistic noise, dropouts and blinks.
+    120 Hz and gaze at about 200 Hz with realistic noise, dropouts and blinks. Each session
+    is simulated and written in chunks of 10 s, so memory stays flat however long it is.
     """
-    from hara.recording_file import write_recording
-    from hara.sim import Scenario, load_scenario
-    from hara.sim import simulate as simulate_sessions
+    from hara.sim import Scenario, load_scenario, write_simulated_session
 
     scenario = load_scenario(scenario_file) if scenario_file is not None else Scenario()
     paths = [out_dir / f"session_{index:03d}.h5" for index in range(sessions)]
@@ -41,8 +40,16 @@ def simulate(minutes: float, sessions: int, seed: int, out_dir: Path, scenario_f
     if out_dir.exists() and not out_dir.is_dir():
         raise HaraInputError(f"{out_dir}: is a file, not a folder.")
     out_dir.mkdir(parents=True, exist_ok=True)
-    recordings = simulate_sessions(minutes=minutes, sessions=sessions, seed=seed, scenario=scenario)
-    progress = tqdm(zip(paths, recordings, strict=True), total=sessions, unit="session", desc="simulating")
-    for path, recording in progress:
-        write_recording(path, recording, force=force)
-        progress.write(f"wrote {path} ({recording.duration_s / 60:.1f} min, {len(recording)} frames)")
+    duration_s = minutes * 60.0 / sessions
+    with tqdm(total=round(minutes * 60.0), unit="s", desc="simulating") as progress:
+        for index, path in enumerate(paths):
+            frames = write_simulated_session(
+                path,
+                duration_s=duration_s,
+                seed=seed,
+                scenario=scenario,
+                session_index=index,
+                force=force,
+                on_chunk=lambda chunk: progress.update(round(chunk.end_s) - round(chunk.start_s)),
+            )
+            progress.write(f"wrote {path} ({frames / scenario.frame_rate_hz / 60:.1f} min, {frames} frames)")

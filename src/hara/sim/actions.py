@@ -105,6 +105,21 @@ class Plan:
     events: list[SimEvent] = field(default_factory=list)
     time_s: float = 0.0
 
+    def forget_before(self, time_s: float) -> None:
+        """Drop the motion and fixations that no frame from ``time_s`` on needs.
+
+        Rendering from ``time_s`` on gives the same frames as before; a session made in
+        chunks calls it as it goes, so the plan of an endless session stays small.
+        """
+        self.base.forget_before(time_s)
+        for track in self.objects:
+            track.forget_before(time_s)
+        for lid in self.lids.values():
+            lid.forget_before(time_s)
+        for hand in self.hands.values():
+            hand.forget_before(time_s)
+        self.fixations.forget_before(time_s)
+
 
 class Performer:
     """Plans the actor's motion for each activity on a :class:`Plan`.

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from hara.geometry import axis_angle_quaternions, compose_quaternions, rotate_vectors, yaw_quaternions
 from hara.sim.motion import frames_from_axes, wrap_angle
+from hara.sim.streams import accumulated
 
 FloatArray = NDArray[np.float64]
 
@@ -135,14 +136,90 @@ def _lean_for(body: Body, hand_in_base: FloatArray, side: str) -> FloatArray:
     return np.clip(lean, 0.0, 1.0)
 
 
-def _low_pass(values: FloatArray, time_constant_s: float, frame_rate_hz: float) -> FloatArray:
-    """First-order causal low-pass along axis 0, starting at the first value."""
+@dataclass(frozen=True)
+class LowPassState:
+    """Where a :func:`_low_pass` filter stands after a run of frames.
+
+    Attributes
+    ----------
+    start : ndarray, shape (...)
+        The session's first value (the filter starts there).
+    state : ndarray, shape (1, ...)
+        The filter's internal state after the run's last frame.
+    """
+
+    start: FloatArray
+    state: FloatArray
+
+
+def _low_pass(
+    values: FloatArray, time_constant_s: float, frame_rate_hz: float, previous: LowPassState | None = None
+) -> tuple[FloatArray, LowPassState]:
+    """First-order causal low-pass along axis 0, starting at the first value.
+
+    With ``previous`` it continues the run of frames that ended there: the frames come out
+    as if the filter had run over both runs at once.
+    """
     alpha = 1.0 - np.exp(-1.0 / (time_constant_s * frame_rate_hz))
-    filtered, _ = scipy.signal.lfilter(
-        [alpha], [1.0, alpha - 1.0], values - values[0], axis=0, zi=np.zeros((1,) + values.shape[1:])
+    if previous is None:
+        previous = LowPassState(values[0].copy(), np.zeros((1,) + values.shape[1:]))
+    filtered, state = scipy.signal.lfilter(
+        [alpha], [1.0, alpha - 1.0], values - previous.start, axis=0, zi=previous.state
     )
-    out: FloatArray = filtered + values[0]
-    return out
+    out: FloatArray = filtered + previous.start
+    return out, LowPassState(previous.start, state)
+
+
+@dataclass(frozen=True)
+class UnwrapState:
+    """Where :func:`_unwrapped` stands after a run of frames: the last raw angle and correction."""
+
+    last_angle: float
+    correction: float | None
+
+
+def _unwrapped(angles: FloatArray, previous: UnwrapState | None = None) -> tuple[FloatArray, UnwrapState]:
+    """``np.unwrap`` of angles (T,), continuing the run of frames that ended at ``previous``.
+
+    The arithmetic is NumPy's, step by step, so the whole session comes out the same in any
+    number of runs.
+    """
+    period = 2.0 * np.pi
+    interval_high = period / 2
+    interval_low = -interval_high
+    dd = np.diff(angles) if previous is None else np.diff(np.concatenate([[previous.last_angle], angles]))
+    ddmod = np.mod(dd - interval_low, period) + interval_low
+    np.copyto(ddmod, interval_high, where=(ddmod == interval_low) & (dd > 0))
+    ph_correct = ddmod - dd
+    np.copyto(ph_correct, 0, where=abs(dd) < period / 2)
+    carry = None if previous is None else previous.correction
+    corrections = accumulated(ph_correct, carry)
+    out = np.array(angles, copy=True)
+    if previous is None:
+        out[1:] = angles[1:] + corrections
+    else:
+        out[:] = angles + corrections
+    last = float(corrections[-1]) if corrections.size else carry
+    return out, UnwrapState(float(angles[-1]), last)
+
+
+@dataclass(frozen=True)
+class SkeletonFilters:
+    """The state of the skeleton's filters after a run of frames (to continue with the next).
+
+    Attributes
+    ----------
+    lean : LowPassState
+        The torso's forward lean.
+    head : LowPassState
+        The head's yaw and pitch.
+    head_yaw : UnwrapState
+        The head's yaw before filtering.
+    """
+
+    lean: LowPassState
+    head: LowPassState
+    head_yaw: UnwrapState
 
 
 def _two_link(shoulder: FloatArray, hand: FloatArray, pole: FloatArray, upper: float, lower: float) -> FloatArray:
@@ -169,10 +246,13 @@ class SkeletonFrames:
         By Motive joint name.
     eyes : ndarray, shape (T, 3)
         Midpoint between the eyes, world frame.
+    filters : SkeletonFilters
+        The filters after the last frame, to continue with the next frames.
     """
 
     joint_poses: dict[str, FloatArray]
     eyes: FloatArray
+    filters: SkeletonFilters
 
 
 def skeleton_poses(
@@ -184,6 +264,7 @@ def skeleton_poses(
     walk_speed: FloatArray,
     times_s: FloatArray,
     frame_rate_hz: float,
+    filters: SkeletonFilters | None = None,
 ) -> SkeletonFrames:
     """Place the upper-body joints for every frame.
 
@@ -200,6 +281,9 @@ def skeleton_poses(
         Floor speed of the base, m/s (adds the vertical bob of walking).
     times_s : ndarray, shape (T,)
     frame_rate_hz : float
+    filters : SkeletonFilters, optional
+        Where the filters stood after the previous frames (from the previous call's result),
+        when the frames continue a session; None for the session's first frames.
 
     Returns
     -------
@@ -226,7 +310,9 @@ def skeleton_poses(
         lateral = in_base[:, 1] - (body.shoulder_half_width if side == "L" else -body.shoulder_half_width)
         weight = np.clip((in_base[:, 0] - 0.15) / 0.25, 0.0, 1.0)
         twists.append(weight * np.arctan2(lateral, np.maximum(in_base[:, 0], 0.05)))
-    lean = _low_pass(np.maximum(leans[0], leans[1]), 0.05, frame_rate_hz)
+    lean, lean_state = _low_pass(
+        np.maximum(leans[0], leans[1]), 0.05, frame_rate_hz, None if filters is None else filters.lean
+    )
     twist = np.clip(0.3 * (twists[0] + twists[1]), -0.5, 0.5)
 
     torso_yaw = yaw + twist
@@ -255,8 +341,9 @@ def skeleton_poses(
     target_yaw = np.arctan2(to_target[:, 1], to_target[:, 0])
     target_pitch = np.arctan2(-to_target[:, 2], np.hypot(to_target[:, 0], to_target[:, 1]))
     relative_yaw = np.clip(0.75 * wrap_angle(target_yaw - torso_yaw), -1.2, 1.2)
-    angles = np.stack([np.unwrap(torso_yaw + relative_yaw), np.clip(0.75 * target_pitch, -0.5, 0.9)], axis=-1)
-    angles = _low_pass(angles, 0.12, frame_rate_hz)
+    yaw_unwrapped, yaw_state = _unwrapped(torso_yaw + relative_yaw, None if filters is None else filters.head_yaw)
+    angles = np.stack([yaw_unwrapped, np.clip(0.75 * target_pitch, -0.5, 0.9)], axis=-1)
+    angles, head_state = _low_pass(angles, 0.12, frame_rate_hz, None if filters is None else filters.head)
     head_q = compose_quaternions(yaw_quaternions(angles[:, 0]), axis_angle_quaternions(_Y_AXIS, angles[:, 1]))
     joints["Head"] = np.concatenate([head_position, head_q], axis=-1)
     eyes = head_position + rotate_vectors(head_q, np.broadcast_to(body.eyes_in_head, (count, 3)))
@@ -274,7 +361,7 @@ def skeleton_poses(
         joints[f"{prefix}UArm"] = np.concatenate([shoulder, frames_from_axes(elbow - shoulder, -pole)], axis=-1)
         joints[f"{prefix}FArm"] = np.concatenate([elbow, frames_from_axes(hand[:, :3] - elbow, -pole)], axis=-1)
         joints[f"{prefix}Hand"] = hand
-    return SkeletonFrames(joint_poses=joints, eyes=eyes)
+    return SkeletonFrames(joint_poses=joints, eyes=eyes, filters=SkeletonFilters(lean_state, head_state, yaw_state))
 
 
 def head_glitch_rotation(rng: np.random.Generator, count: int) -> FloatArray:

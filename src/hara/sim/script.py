@@ -69,6 +69,8 @@ class SessionScript:
         self.duration_s = duration_s
         self.performer = Performer(scenario, actor, rng)
         self.roles = self.performer.roles
+        self._instruction: Instruction | None = None
+        self._begun, self._started, self._retries = False, False, 6
 
     @property
     def plan(self) -> Plan:
@@ -79,32 +81,54 @@ class SessionScript:
 
     def run(self) -> Plan:
         """Plan the whole session and return the plan."""
-        timing, mix = self.scenario.timing, self.scenario.activities
-        instruction = self._choose()
+        self.begin()
+        while self.duration_s - self.plan.time_s >= 3.0 and self.step():
+            pass
+        self.performer.pause(self.duration_s - self.plan.time_s, avoid=set())
+        return self.plan
+
+    def extend_to(self, time_s: float) -> None:
+        """Plan on until the plan reaches ``time_s`` (an endless session: ``duration_s`` is inf).
+
+        Everything planned before ``plan.time_s`` is final: later instructions only add
+        motion from their own start on.
+        """
+        if not self._begun:
+            self.begin()
+        while self.plan.time_s < time_s:
+            self.step()
+
+    def begin(self) -> None:
+        """The pause before the first instruction."""
+        timing = self.scenario.timing
+        self._begun = True
+        self._instruction = instruction = self._choose()
         self.performer.pause(
             self.performer.uniform(timing.edge_pause_s), avoid=instruction.objects if instruction else set()
         )
-        started, retries = False, 6
-        while self.duration_s - self.plan.time_s >= 3.0:
-            remaining = self.duration_s - self.plan.time_s
-            snapshot = copy.deepcopy(self.plan) if remaining < 40.0 else None
-            if instruction is None:
-                self.performer.pause(self.performer.pause_length(), avoid=set())
-            else:
-                if started and self.rng.random() < mix.pause_probability:
-                    self.performer.pause(self.performer.pause_length(), avoid=instruction.objects)
-                self._execute(instruction)
-            if snapshot is not None and self.duration_s - self.plan.time_s < timing.edge_pause_s[0]:
-                # The instruction would run past the end: undo it and try a different one.
-                self.performer.plan, retries = snapshot, retries - 1
-                if retries == 0:
-                    break
-                instruction = self._choose(exclude={"scrubbing"} if retries < 4 else set())
-                continue
-            started = True
-            instruction = self._choose()
-        self.performer.pause(self.duration_s - self.plan.time_s, avoid=set())
-        return self.plan
+
+    def step(self) -> bool:
+        """Carry out the next instruction (or a pause); False when the session has no room for one."""
+        timing, mix = self.scenario.timing, self.scenario.activities
+        instruction = self._instruction
+        remaining = self.duration_s - self.plan.time_s
+        snapshot = copy.deepcopy(self.plan) if remaining < 40.0 else None
+        if instruction is None:
+            self.performer.pause(self.performer.pause_length(), avoid=set())
+        else:
+            if self._started and self.rng.random() < mix.pause_probability:
+                self.performer.pause(self.performer.pause_length(), avoid=instruction.objects)
+            self._execute(instruction)
+        if snapshot is not None and self.duration_s - self.plan.time_s < timing.edge_pause_s[0]:
+            # The instruction would run past the end: undo it and try a different one.
+            self.performer.plan, self._retries = snapshot, self._retries - 1
+            if self._retries == 0:
+                return False
+            self._instruction = self._choose(exclude={"scrubbing"} if self._retries < 4 else set())
+            return True
+        self._started = True
+        self._instruction = self._choose()
+        return True
 
     def _execute(self, instruction: Instruction) -> None:
         kind, target = instruction.kind, instruction.target

@@ -1,14 +1,16 @@
 """Simulated sessions: run the script, render every timeline into frames, add tracking noise.
 
 :func:`simulate_session` gives one labeled :class:`hara.recording.Recording`;
-:func:`simulate` yields several, with the actors alternating. Everything is deterministic for
-a given seed, session index and scenario: each stage draws from its own generator seeded
+:func:`simulate` yields several, with the actors alternating; :func:`write_simulated_session`
+writes one to a file chunk by chunk, in memory that does not grow with its length. All of
+them put together the chunks of :mod:`hara.sim.chunks`. Everything is deterministic for a
+given seed, session index and scenario: each stage draws from its own generator seeded
 with ``(seed, session_index, stage)``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,21 +19,22 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
-from hara.recording import Recording
-from hara.sim.actions import Plan, SimEvent
-from hara.sim.actor import Body, skeleton_poses
-from hara.sim.gaze import gaze_sample_times, look_targets_at_frames, render_gaze
+from hara.recording import GazeStream, Recording
+from hara.sim.actions import SimEvent
+from hara.sim.chunks import SIMULATOR_VERSION, SimChunk, SimulatedSession
 from hara.sim.scenario import Scenario
-from hara.sim.script import SessionScript
-from hara.sim.tracking import jittered, with_dropouts, with_head_glitches
-from hara.sim.tracks import base_poses
 
 FloatArray = NDArray[np.float64]
 
-#: Version of the simulator's generative process, stored in each recording's metadata.
-SIMULATOR_VERSION = "1"
-
-_PLAN, _GAZE, _TRACKING, _LABELS = range(4)
+__all__ = [
+    "SIMULATOR_VERSION",
+    "SessionTruth",
+    "simulate",
+    "simulate_session",
+    "simulate_session_with_truth",
+    "simulated_dataset",
+    "write_simulated_session",
+]
 
 
 @dataclass(frozen=True)
@@ -88,11 +91,7 @@ def simulate(*, minutes: float, sessions: int, seed: int, scenario: Scenario | N
     HaraInputError
         When ``minutes`` is not positive or ``sessions`` is below 1.
     """
-    if not minutes > 0:
-        raise HaraInputError(f"--minutes must be a positive number. Got {minutes!r} instead.")
-    if isinstance(sessions, bool) or not isinstance(sessions, int) or sessions < 1:
-        raise HaraInputError(f"--sessions must be a whole number of at least 1. Got {sessions!r} instead.")
-    duration_s = minutes * 60.0 / sessions
+    duration_s = _session_duration_s(minutes, sessions)
     for index in range(sessions):
         yield simulate_session(duration_s=duration_s, seed=seed, scenario=scenario, session_index=index)
 
@@ -101,24 +100,95 @@ def simulated_dataset(folder: str | Path, *, minutes: float, sessions: int, seed
     """``folder`` holding the sessions of :func:`simulate` as ``session_000.h5``, ...; simulated once.
 
     A marker file records the parameters and the simulator version; a folder whose marker
-    matches is reused as it is, anything else is simulated (again) and overwritten.
+    matches is reused as it is, anything else is simulated (again) and overwritten. Each
+    session is written chunk by chunk (see :func:`write_simulated_session`).
     """
-    from hara.recording_file import write_recording
-
     out = Path(folder)
     marker = out / ".hara-simulated"
     stamp = f"minutes={minutes:g} sessions={sessions} seed={seed} simulator={SIMULATOR_VERSION}\n"
     if marker.exists() and marker.read_text(encoding="utf-8") == stamp:
         return out
+    duration_s = _session_duration_s(minutes, sessions)
     out.mkdir(parents=True, exist_ok=True)
     marker.unlink(missing_ok=True)
     paths = [out / f"session_{index:03d}.h5" for index in range(sessions)]
     for stale in set(out.glob("session_*.h5")) - set(paths):  # from an earlier run with more sessions
         stale.unlink()
-    for path, recording in zip(paths, simulate(minutes=minutes, sessions=sessions, seed=seed), strict=True):
-        write_recording(path, recording, force=True)
+    for index, path in enumerate(paths):
+        write_simulated_session(path, duration_s=duration_s, seed=seed, session_index=index, force=True)
     marker.write_text(stamp, encoding="utf-8")
     return out
+
+
+def write_simulated_session(
+    path: str | Path,
+    *,
+    duration_s: float,
+    seed: int,
+    scenario: Scenario | None = None,
+    session_index: int = 0,
+    force: bool = False,
+    chunk_s: float = 10.0,
+    on_chunk: Callable[[SimChunk], None] | None = None,
+) -> int:
+    """Simulate one session into a new recording file, chunk by chunk.
+
+    The file holds what :func:`hara.recording_file.write_recording` of
+    :func:`simulate_session` would; memory holds a chunk at a time, not the session.
+
+    Parameters
+    ----------
+    path : path
+        The new file.
+    duration_s, seed, scenario, session_index
+        As for :func:`simulate_session`.
+    force : bool
+        Overwrite an existing file.
+    chunk_s : float
+        Seconds simulated and written at a time.
+    on_chunk : callable, optional
+        Called with each chunk once it is written (progress).
+
+    Returns
+    -------
+    int
+        Frames written.
+
+    Raises
+    ------
+    HaraInputError
+        When the file exists and ``force`` is False, its folder is missing, or the session is
+        shorter than 10 s. A session that fails half-way leaves no file behind.
+    """
+    from hara.recording_file import RecordingWriter
+
+    session = SimulatedSession(
+        duration_s=duration_s, seed=seed, scenario=scenario, session_index=session_index, chunk_s=chunk_s
+    )
+    writer = RecordingWriter(
+        path,
+        session.scene,
+        source="simulator",
+        start_time_unix=0.0,
+        metadata=session.metadata,
+        vocabulary=LabelVocabulary(),
+        force=force,
+    )
+    labels: Segments | None = None
+    try:
+        for chunk in session.chunks():
+            writer.append_frames(chunk.times_s, chunk.object_poses, chunk.joint_poses)
+            gaze = chunk.gaze
+            writer.append_gaze(gaze.times_s, gaze.origins, gaze.far_points, gaze.confidence)
+            labels = chunk.labels
+            if on_chunk is not None:
+                on_chunk(chunk)
+    except BaseException:
+        writer.close()
+        Path(path).unlink(missing_ok=True)
+        raise
+    writer.close(labels)
+    return writer.frames_written
 
 
 def simulate_session(
@@ -140,7 +210,8 @@ def simulate_session(
     -------
     Recording
         Frames at the scenario's frame rate from 0, the raw gaze stream, the labels covering
-        the whole session and ``source="simulator"``.
+        the whole session and ``source="simulator"``: the chunks of
+        :func:`hara.sim.chunks.simulate_chunks` put together.
 
     Raises
     ------
@@ -157,115 +228,43 @@ def simulate_session_with_truth(
     *, duration_s: float, seed: int, scenario: Scenario | None = None, session_index: int = 0
 ) -> tuple[Recording, SessionTruth]:
     """Like :func:`simulate_session`, and also the noise-free ground truth."""
-    if not duration_s >= 10.0:
-        raise HaraInputError(f"A simulated session must last at least 10 s. Got {duration_s!r} s instead.")
-    scenario = scenario or Scenario()
-    actor = scenario.actors[session_index % len(scenario.actors)]
-    generators = [np.random.default_rng((seed, session_index, stage)) for stage in range(4)]
-    plan = SessionScript(scenario, actor, generators[_PLAN], duration_s).run()
-
-    rate = scenario.frame_rate_hz
-    times = np.arange(int(np.floor(duration_s * rate + 1e-9))) / rate
-    base = plan.base.at(times)
-    base_pose = base_poses(base)
-    object_poses = _render_objects(plan, times, len(scenario.scene.objects))
-    body = Body.from_height(actor.height_m)
-    hands = {
-        side: plan.hands[side].render(times, base_pose, body.rest_hand_in_base(side), object_poses)
-        for side in ("L", "R")
-    }
-    look = look_targets_at_frames(plan.fixations, times, object_poses, base_pose)
-    walk_speed = np.hypot(*np.gradient(base[:, :2], axis=0).T) * rate
-    skeleton = skeleton_poses(body, base, hands, look, walk_speed=walk_speed, times_s=times, frame_rate_hz=rate)
-    joint_names = scenario.scene.skeleton.joints
-    joint_poses = np.full((times.size, len(joint_names), 7), np.nan)
-    for k, name in enumerate(joint_names):
-        if name in skeleton.joint_poses:
-            joint_poses[:, k] = skeleton.joint_poses[name]
-
-    gaze_times = gaze_sample_times(duration_s, scenario.gaze, generators[_GAZE])
-    gaze = render_gaze(
-        plan.fixations,
-        times_s=gaze_times,
-        frame_times_s=times,
-        eyes=skeleton.eyes,
-        object_poses=object_poses,
-        base_poses=base_pose,
-        model=scenario.gaze,
-        rng=generators[_GAZE],
+    session = SimulatedSession(duration_s=duration_s, seed=seed, scenario=scenario, session_index=session_index)
+    events = tuple(session.plan.events)
+    fixation_starts = np.array(session.plan.fixations.start_s)
+    chunks = list(session.chunks())
+    labels, exact = chunks[-1].labels, chunks[-1].truth.labels
+    assert labels is not None and exact is not None
+    gaze = GazeStream(
+        times_s=np.concatenate([c.gaze.times_s for c in chunks]),
+        origins=np.concatenate([c.gaze.origins for c in chunks]),
+        far_points=np.concatenate([c.gaze.far_points for c in chunks]),
+        confidence=np.concatenate([c.gaze.confidence for c in chunks]),
     )
-
-    exact = _segments(plan, duration_s)
-    labels = _with_annotator_jitter(exact, scenario.annotator_jitter_s, generators[_LABELS])
-
-    noise, rng = scenario.tracking, generators[_TRACKING]
-    noisy_objects = with_dropouts(jittered(object_poses, noise.marker_jitter_m, rng), noise, rate, rng)
-    noisy_joints = jittered(joint_poses, noise.marker_jitter_m, rng)
-    head = scenario.scene.skeleton.index(scenario.scene.skeleton.head)
-    if head is not None:
-        noisy_joints[:, head] = with_head_glitches(noisy_joints[:, head], noise, rate, rng)
-
-    metadata = {
-        "actor": actor.name,
-        "actor_height_m": f"{actor.height_m:.2f}",
-        "actor_speed": f"{actor.speed:.2f}",
-        "seed": str(seed),
-        "session_index": str(session_index),
-        "scenario": scenario.name,
-        "gaze_lead_s": f"{scenario.gaze.lead_s[0]:g}-{scenario.gaze.lead_s[1]:g}",
-        "annotator_jitter_s": f"{scenario.annotator_jitter_s:g}",
-        "grasps": str(sum(e.kind == "grasp" for e in plan.events)),
-        "simulator_version": SIMULATOR_VERSION,
-    }
     recording = Recording(
-        scene=scenario.scene,
-        times_s=times,
-        object_poses=noisy_objects,
-        joint_poses=noisy_joints,
+        scene=session.scene,
+        times_s=np.concatenate([c.times_s for c in chunks]),
+        object_poses=np.concatenate([c.object_poses for c in chunks]),
+        joint_poses=np.concatenate([c.joint_poses for c in chunks]),
         gaze=gaze,
         labels=labels,
         source="simulator",
-        metadata=metadata,
+        metadata=session.metadata,
     )
     truth = SessionTruth(
-        object_poses=object_poses,
-        joint_poses=joint_poses,
-        eyes=skeleton.eyes,
-        base=base,
+        object_poses=np.concatenate([c.truth.object_poses for c in chunks]),
+        joint_poses=np.concatenate([c.truth.joint_poses for c in chunks]),
+        eyes=np.concatenate([c.truth.eyes for c in chunks]),
+        base=np.concatenate([c.truth.base for c in chunks]),
         labels=exact,
-        events=tuple(plan.events),
-        fixation_starts_s=np.array(plan.fixations.start_s),
+        events=events,
+        fixation_starts_s=fixation_starts,
     )
     return recording, truth
 
 
-def _render_objects(plan: Plan, times: FloatArray, count: int) -> FloatArray:
-    poses = np.empty((times.size, count, 7))
-    for index in range(count):
-        if index not in plan.lids:
-            poses[:, index] = plan.objects[index].render(times)
-    for index, lid in plan.lids.items():
-        poses[:, index] = lid.poses(times, poses[:, lid.base_index])
-    return poses
-
-
-def _segments(plan: Plan, duration_s: float) -> Segments:
-    vocabulary = LabelVocabulary()
-    bounds = [plan.segments[0][0]] + [end for _, end, _ in plan.segments]
-    bounds[-1] = duration_s
-    labels = [label for _, _, label in plan.segments]
-    keep = np.diff(bounds) > 1e-6
-    kept_bounds = np.concatenate([[bounds[0]], np.asarray(bounds[1:])[keep]])
-    kept_labels = [label for label, k in zip(labels, keep, strict=True) if k]
-    return Segments.from_labels(kept_bounds, kept_labels, vocabulary).merged_runs()
-
-
-def _with_annotator_jitter(segments: Segments, jitter_s: float, rng: np.random.Generator) -> Segments:
-    """Segments whose inner boundaries moved by Gaussian noise, never past a neighbour's middle."""
-    if jitter_s <= 0 or len(segments) < 2:
-        return segments
-    bounds = segments.boundaries_s.copy()
-    durations = np.diff(bounds)
-    room = 0.45 * np.minimum(durations[:-1], durations[1:])
-    bounds[1:-1] += np.clip(jitter_s * rng.standard_normal(room.size), -room, room)
-    return Segments(bounds, segments.label_ids, segments.vocabulary)
+def _session_duration_s(minutes: float, sessions: int) -> float:
+    if not minutes > 0:
+        raise HaraInputError(f"--minutes must be a positive number. Got {minutes!r} instead.")
+    if isinstance(sessions, bool) or not isinstance(sessions, int) or sessions < 1:
+        raise HaraInputError(f"--sessions must be a whole number of at least 1. Got {sessions!r} instead.")
+    return minutes * 60.0 / sessions

@@ -58,9 +58,26 @@ class BasePath:
         """Base (x, y, yaw) at the given times, shape (T, 3)."""
         return keyframe_profile(times_s, np.array(self.key_times_s), np.array(self.key_values))
 
+    def forget_before(self, time_s: float) -> None:
+        """Drop keyframes that no time from ``time_s`` on needs; :meth:`at` stays the same there."""
+        drop = _keyframes_before(self.key_times_s, time_s)
+        del self.key_times_s[:drop], self.key_values[:drop]
+
     def poses_at(self, times_s: FloatArray) -> FloatArray:
         """Base frames on the floor as poses, shape (T, 7)."""
         return base_poses(self.at(times_s))
+
+
+def _keyframes_before(key_times_s: list[float], time_s: float) -> int:
+    """How many leading keyframes :func:`keyframe_profile` never uses from ``time_s`` on.
+
+    A keyframe goes when the next one is at or before ``time_s``; two always stay, so that
+    the profile interpolates between the same two keyframes as with the whole list.
+    """
+    drop = 0
+    while len(key_times_s) - drop >= 3 and key_times_s[drop + 1] <= time_s:
+        drop += 1
+    return drop
 
 
 def base_poses(base: FloatArray) -> FloatArray:
@@ -183,6 +200,8 @@ class ObjectTrack:
         cursor, resting = 0, self.initial
         for piece in self.pieces:
             i0 = int(np.searchsorted(times_s, piece.start_s))
+            if i0 == times_s.size:
+                break  # this piece and the later ones start after the last frame
             i1 = int(np.searchsorted(times_s, piece.end_s))
             out[cursor:i0] = resting
             if i1 > i0:
@@ -190,6 +209,15 @@ class ObjectTrack:
             cursor, resting = max(i1, cursor), piece.end_pose
         out[cursor:] = resting
         return out
+
+    def forget_before(self, time_s: float) -> None:
+        """Drop the pieces that end by ``time_s``; poses from ``time_s`` on stay the same."""
+        drop = 0
+        while drop < len(self.pieces) and self.pieces[drop].end_s <= time_s:
+            drop += 1
+        if drop:
+            self.initial = self.pieces[drop - 1].end_pose
+            del self.pieces[:drop]
 
 
 # --------------------------------------------------------------------------------------
@@ -233,6 +261,11 @@ class LidTrack:
 
     def angles_at(self, times_s: FloatArray) -> FloatArray:
         return keyframe_profile(times_s, np.array(self.key_times_s), np.array(self.key_angles))
+
+    def forget_before(self, time_s: float) -> None:
+        """Drop keyframes that no time from ``time_s`` on needs."""
+        drop = _keyframes_before(self.key_times_s, time_s)
+        del self.key_times_s[:drop], self.key_angles[:drop]
 
     def lid_in_base(self, angles: FloatArray) -> FloatArray:
         """The lid's pose in its base's frame for hinge angles (T,), shape (T, 7)."""
@@ -350,14 +383,24 @@ class HandTrack:
         object_poses : ndarray, shape (T, N, 7)
         """
         out = np.empty((times_s.size, 7))
-        starts = [int(np.searchsorted(times_s, p.start_s)) for p in self.pieces] + [times_s.size]
+        count = times_s.size
         for k, piece in enumerate(self.pieces):
-            i0, i1 = starts[k], starts[k + 1]
+            i0 = int(np.searchsorted(times_s, piece.start_s))
+            if i0 == count:
+                break  # this piece and the later ones start after the last frame
+            i1 = int(np.searchsorted(times_s, self.pieces[k + 1].start_s)) if k + 1 < len(self.pieces) else count
             if i1 <= i0:
                 continue
             held = object_poses[i0:i1, piece.object_index] if isinstance(piece, HandAttached) else None
             out[i0:i1] = _hand_piece_poses(piece, times_s[i0:i1], base_poses_[i0:i1], rest_in_base, held)
         return out
+
+    def forget_before(self, time_s: float) -> None:
+        """Drop the pieces that the next one replaced by ``time_s``; poses from then on stay the same."""
+        drop = 0
+        while drop + 1 < len(self.pieces) and self.pieces[drop + 1].start_s <= time_s:
+            drop += 1
+        del self.pieces[:drop]
 
 
 def _hand_piece_poses(
@@ -389,11 +432,15 @@ class Fixations:
     A target is a point in an object's frame (anchor = object index), in the world
     (``WORLD_ANCHOR``) or in the actor's base frame (``BODY_ANCHOR``). A fixation lasts
     until the next one starts; the gaze saccades to it at its start time.
+
+    Fixations are numbered from the session's first; ``first_index`` is the number of the
+    first one still held (see :meth:`forget_before`).
     """
 
     start_s: list[float] = field(default_factory=list)
     anchors: list[int] = field(default_factory=list)
     points: list[tuple[float, float, float]] = field(default_factory=list)
+    first_index: int = 0
 
     def look(self, time_s: float, anchor: int, point: FloatArray) -> None:
         """Fixate ``point`` from ``time_s`` on, replacing fixations planned after it."""
@@ -430,12 +477,13 @@ class Fixations:
         -------
         points : ndarray, shape (G, 3)
         fixation : ndarray of int, shape (G,)
-            Index of the fixation whose target was taken.
+            Number of the fixation whose target was taken (counted from the session's first).
         """
         from hara.geometry import transform_points
 
         starts = np.array(self.start_s)
-        fixation = np.clip(np.searchsorted(starts, times_s, side="right") - 1 - int(previous), 0, starts.size - 1)
+        held = np.searchsorted(starts, times_s, side="right") - 1 - int(previous)
+        fixation = np.clip(held + self.first_index, 0, self.first_index + starts.size - 1) - self.first_index
         anchors = np.array(self.anchors)[fixation]
         local = np.array(self.points)[fixation]
         points = local.copy()
@@ -446,4 +494,16 @@ class Fixations:
         on_body = anchors == BODY_ANCHOR
         if on_body.any():
             points[on_body] = transform_points(base_poses_[frame_index[on_body]], local[on_body])
-        return points, fixation.astype(np.int64)
+        return points, (fixation + self.first_index).astype(np.int64)
+
+    def start_times_s(self, fixation: NDArray[np.int64]) -> FloatArray:
+        """Start times of fixations by number (as :meth:`targets` gives them), shape like ``fixation``."""
+        return np.asarray(self.start_s)[fixation - self.first_index]
+
+    def forget_before(self, time_s: float) -> None:
+        """Drop fixations that no time from ``time_s`` on needs, also as the previous one."""
+        drop = 0
+        while drop + 2 < len(self.start_s) and self.start_s[drop + 2] <= time_s:
+            drop += 1
+        del self.start_s[:drop], self.anchors[:drop], self.points[:drop]
+        self.first_index += drop
