@@ -31,6 +31,11 @@ def test_serve_needs_one_source_and_a_session_with_frames(capsys, tmp_path):
     assert code == 2 and "Say what to stream: --from SESSION.h5 or --simulate" in err
     code, _, err = run_cli(capsys, "serve", "natnet", "--from", tmp_path / "missing.h5", "--duration", 0)
     assert code == 2 and "missing.h5: no such file" in err
-    code, _, err = run_cli(capsys, "serve", "natnet", "--simulate", "--natnet-version", "four", "--duration", 0,
-                           "--minutes", 0.2)
+    code, _, err = run_cli(capsys, "serve", "natnet", "--simulate", "--natnet-version", "four", "--duration", 0)
     assert code == 2 and "A NatNet version is MAJOR.MINOR" in err
+
+
+def test_lsl_outlets_need_a_session_file(capsys):
+    code, _, err = run_cli(capsys, "serve", "natnet", "--simulate", "--lsl", "--duration", 0, "--command-port", 0,
+                           "--data-port", 0)
+    assert code == 2 and "--lsl streams a session file" in err

@@ -16,9 +16,6 @@ import click
 from hara.cli.app import app
 from hara.errors import HaraInputError
 
-#: Minutes of the simulated session that `hara serve --simulate` plays in a loop.
-SIMULATED_LOOP_MINUTES = 5.0
-
 
 @contextmanager
 def stop_on_signals() -> Iterator[threading.Event]:
@@ -54,8 +51,16 @@ def _parse_version(text: str) -> tuple[int, int]:
     return major, minor
 
 
-def _served_recording(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float,
-                      seed: int) -> Any:
+class Simulated:
+    """What --simulate streams: an endless simulated session of a scenario and seed."""
+
+    def __init__(self, scenario: Any, seed: int) -> None:
+        self.scenario, self.seed = scenario, seed
+        self.scene = SimulatedFrames(scenario, seed).scene
+
+
+def _served_recording(from_path: Path | None, simulate: bool, scenario_file: Path | None, seed: int) -> Any:
+    """The session file to stream, or the simulated lab (a :class:`Simulated`)."""
     from hara.recording_file import read_recording
 
     if (from_path is None) == (not simulate):
@@ -65,11 +70,11 @@ def _served_recording(from_path: Path | None, simulate: bool, scenario_file: Pat
         if len(recording) < 2:
             raise HaraInputError(f"{from_path}: the session has {len(recording)} frames; streaming needs at least 2.")
         return recording
-    from hara.sim import Scenario, load_scenario, simulate_session
+    from hara.sim import Scenario, load_scenario
 
     scenario = load_scenario(scenario_file) if scenario_file is not None else Scenario()
-    say(f"simulating {minutes:g} minutes of the lab (seed {seed}), streamed in a loop")
-    return simulate_session(duration_s=minutes * 60.0, seed=seed, scenario=scenario)
+    say(f"simulating the lab (seed {seed}) as it streams, for as long as it runs")
+    return Simulated(scenario, seed)
 
 
 def source_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -80,8 +85,6 @@ def source_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--simulate", is_flag=True, help="Stream the simulated lab instead of a file."),
         click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
                      help="Scenario YAML for --simulate."),
-        click.option("--minutes", type=click.FloatRange(min=0.2), default=SIMULATED_LOOP_MINUTES, show_default=True,
-                     help="Length of the simulated session that --simulate plays in a loop."),
         click.option("--seed", type=int, default=0, show_default=True, help="Seed of --simulate."),
         click.option("--speed", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
                      help="Multiple of real time (0: as fast as possible)."),
@@ -117,12 +120,71 @@ def _natnet_server(recording: Any, *, host: str, command_port: int, data_port: i
     from hara.capture.natnet.scene_frames import RecordingFeed
     from hara.capture.natnet.server import NatNetServer
 
-    head = recording.scene.skeleton.index(recording.scene.skeleton.head)
-    headset = recording.joint_poses[:, head] if head is not None and recording.scene.headset_id is not None else None
-    feed = RecordingFeed(recording, loop=True, headset_poses=headset)
+    feed: Any
+    if isinstance(recording, Simulated):
+        feed = SimulatedFrames(recording.scenario, recording.seed)
+    else:
+        head = recording.scene.skeleton.index(recording.scene.skeleton.head)
+        headset = recording.joint_poses[:, head] if head is not None and recording.scene.headset_id is not None else None
+        feed = RecordingFeed(recording, loop=True, headset_poses=headset)
     return NatNetServer(feed, host=host, command_port=command_port, data_port=data_port, speed=speed,
                         version=_parse_version(natnet_version), multicast_group=multicast_group,
                         multicast_interface=interface, on_event=say)
+
+
+class SimulatedFrames:
+    """An endless simulated session as the stand-in Motive's feed: frames made chunk by chunk, memory flat."""
+
+    def __init__(self, scenario: Any, seed: int) -> None:
+        from hara.capture.natnet.scene_frames import model_definitions_for
+        from hara.sim import SimulatedSession
+
+        self.session = SimulatedSession(duration_s=None, seed=seed, scenario=scenario)
+        self.scene = self.session.scene
+        self.definitions = model_definitions_for(self.scene)
+        self.frame_rate_hz = float(self.session.frame_rate_hz)
+        self.frame_count: int | None = None
+        self._chunks = self.session.chunks()
+        self._chunk: Any = None
+        self._first = 0
+        self._head = self.scene.skeleton.index(self.scene.skeleton.head)
+
+    def frame_at(self, index: int) -> Any:
+        from hara.capture.natnet.scene_frames import frame_from_poses
+
+        while self._chunk is None or index >= self._first + self._chunk.times_s.size:
+            if self._chunk is not None:
+                self._first += self._chunk.times_s.size
+            self._chunk = next(self._chunks)
+        row = index - self._first
+        if row < 0:
+            raise HaraInputError("The simulated feed streams forward only.")
+        chunk = self._chunk
+        headset = chunk.joint_poses[row, self._head] if self._head is not None and self.scene.headset_id else None
+        return frame_from_poses(index + 1, float(chunk.times_s[row]), chunk.object_poses[row], chunk.joint_poses[row],
+                                self.scene, headset_pose=headset)
+
+
+class SimulatedGaze:
+    """The same endless simulated session's gaze, as the stand-in Pupil Capture publishes it (camera frame)."""
+
+    def __init__(self, scenario: Any, seed: int) -> None:
+        self.scenario, self.seed = scenario, seed
+
+    def batches(self) -> Iterator[Any]:
+        from hara.capture.pupil.feed import GazeFeed
+        from hara.recording import Recording
+        from hara.sim import SimulatedSession
+
+        session = SimulatedSession(duration_s=None, seed=self.seed, scenario=self.scenario)
+        scene = session.scene
+        head = scene.skeleton.head if scene.headset_id is not None else None
+        for chunk in session.chunks():
+            if not len(chunk.gaze):
+                continue
+            part = Recording(scene=scene, times_s=chunk.times_s, object_poses=chunk.object_poses,
+                             joint_poses=chunk.joint_poses, gaze=chunk.gaze, source="simulator")
+            yield GazeFeed.from_recording(part, headset=head).gaze
 
 
 class LoopedGaze:
@@ -150,6 +212,8 @@ def _pupil_server(recording: Any, *, host: str, port: int, speed: float) -> Any:
     from hara.capture.pupil.feed import GazeFeed
     from hara.capture.pupil.server import PupilServer
 
+    if isinstance(recording, Simulated):
+        return PupilServer(SimulatedGaze(recording.scenario, recording.seed), host=host, port=port, speed=speed)
     if not len(recording.gaze):
         raise HaraInputError("The session has no gaze to stream as Pupil Capture.")
     head = recording.scene.skeleton.head if recording.scene.headset_id is not None else None
@@ -247,17 +311,17 @@ def serve() -> None:
 @serve.command("natnet")
 @source_options
 @natnet_server_options
-def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | None, seed: int,
                  speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                  multicast_group: str | None, interface: str | None, natnet_version: str) -> None:
     """A stand-in Motive: answers NatNet's command port and streams frames in real time (or --speed X)."""
     _parse_version(natnet_version)
-    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    recording = _served_recording(from_path, simulate, scenario_file, seed)
     server = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
                             speed=speed)
     say(f"stand-in Motive on {host}: command port {command_port}, data port {data_port}, "
-        f"{recording.frame_rate_hz:.0f} Hz x {speed:g}, {len(recording.scene.objects)} rigid bodies, "
+        f"{server.feed.frame_rate_hz:.0f} Hz x {speed:g}, {len(recording.scene.objects)} rigid bodies, "
         f"{len(recording.scene.skeleton.joints)} bones; Ctrl-C stops")
     _serve([server, *_lsl_publishers(recording, lsl, speed)],
            lambda: f"NatNet: {server.frames_sent} frames sent to {len(server.clients)} client(s)", duration_s)
@@ -266,6 +330,8 @@ def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | N
 def _lsl_publishers(recording: Any, lsl: bool, speed: float) -> list[LslPublisher]:
     if not lsl:
         return []
+    if isinstance(recording, Simulated):
+        raise HaraInputError("--lsl streams a session file: write one with `hara simulate` and serve it with --from.")
     say("publishing Lab Streaming Layer outlets 'hara-mocap' and 'hara-gaze'")
     return [LslPublisher(recording, speed=speed)]
 
@@ -275,10 +341,10 @@ def _lsl_publishers(recording: Any, lsl: bool, speed: float) -> list[LslPublishe
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to bind.")
 @click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
               help="Pupil Remote's port (Pupil Capture's default: 50020).")
-def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | None, seed: int,
                 speed: float, duration_s: float | None, lsl: bool, host: str, port: int) -> None:
     """A stand-in Pupil Capture: answers Pupil Remote and publishes 3D gaze in Pupil's format and clock."""
-    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    recording = _served_recording(from_path, simulate, scenario_file, seed)
     server = _pupil_server(recording, host=host, port=port, speed=speed)
     say(f"stand-in Pupil Capture on {host}: Pupil Remote port {port}; Ctrl-C stops")
     _serve([server, *_lsl_publishers(recording, lsl, speed)],
@@ -290,12 +356,12 @@ def serve_pupil(from_path: Path | None, simulate: bool, scenario_file: Path | No
 @natnet_server_options
 @click.option("--port", type=click.IntRange(0, 65535), default=50020, show_default=True,
               help="Pupil Remote's port.")
-def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | None, minutes: float, seed: int,
+def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | None, seed: int,
                speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                multicast_group: str | None, interface: str | None, natnet_version: str, port: int) -> None:
     """Both stand-ins on one clock: Motive (NatNet) and Pupil Capture streaming the same session."""
     _parse_version(natnet_version)
-    recording = _served_recording(from_path, simulate, scenario_file, minutes, seed)
+    recording = _served_recording(from_path, simulate, scenario_file, seed)
     natnet = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
                             speed=speed)
