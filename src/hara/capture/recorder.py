@@ -32,8 +32,8 @@ from hara.timing import poses_at_times
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: How long the recorder sleeps between polls when nothing arrived, seconds.
-POLL_S = 0.002
+#: How long the recorder sleeps between polls when nothing arrived, seconds (a recording needs no low latency).
+POLL_S = 0.01
 
 
 @dataclass(frozen=True)

@@ -165,13 +165,14 @@ class PupilGaze:
     motion-capture stream, and the scene's calibration ``eye_in_headset``, as the Pupil
     importer does; a datum newer than the newest headset pose waits for it (gaze that
     arrives before its motion capture), one older than the track's memory is dropped
-    and counted. A scene without a headset takes the gaze as being in the world frame already.
+    and counted. Samples are placed in batches of ``batch_s`` (default 0.1 s). A scene without a headset takes the gaze as being in the world frame already.
     """
 
-    def __init__(self, client: PupilClient, scene: Scene, *, wait_s: float = 0.5) -> None:
+    def __init__(self, client: PupilClient, scene: Scene, *, wait_s: float = 0.5, batch_s: float = 0.1) -> None:
         self.client = client
         self.scene = scene
         self.wait_s = wait_s
+        self.batch_s = batch_s
         self.unplaced = 0
         self._pending: list[GazeDatum] = []
 
@@ -181,7 +182,9 @@ class PupilGaze:
 
     def poll(self, headset: HeadsetTrack) -> GazeSamples:
         self._pending += self.client.poll()
-        if not self._pending:
+        # Samples are placed ``batch_s`` at a time: the placement's cost is per call, not per sample.
+        oldest = self._pending[0].host_time_s if self._pending else None
+        if oldest is None or oldest > self.client.clock() - self.batch_s:
             return _no_gaze()
         times = np.array([d.host_time_s for d in self._pending], dtype=np.float64)
         if self.scene.headset_id is None:
