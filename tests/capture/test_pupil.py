@@ -480,7 +480,10 @@ def test_the_client_survives_a_restart_of_pupil_capture(session: Recording) -> N
             server.start()
             assert server.port == port
             assert wait_until(lambda: client.alive, 4.0)
-            assert client.offset is not None and abs(client.offset.offset_s - server.clock_offset_s) < 0.005
+            # The restarted Pupil Capture's clock is another; the client measures it again.
+            assert wait_until(lambda: client.offset is not None
+                              and abs(client.offset.offset_s - server.clock_offset_s) < 0.005, 4.0)
+            client.poll()  # what arrived before the new offset
             after = collect(client, 0.3)
             assert after and client.reconnects >= 1
     finally:
