@@ -120,12 +120,14 @@ ALLOWED: dict[str, set[str]] = {
     "capture": BASE | {"importers"},  # Pupil's camera-frame gaze reaches the world as the importer takes it
     "features": BASE,
     "data": BASE | {"features"},
-    "models": BASE | {"features", "data"},
-    "anticipation": BASE | {"features", "data", "models"},
+    "models": BASE | {"features", "data", "smoothing"},  # a model file carries its labels' HMM counts
+    "anticipation": BASE | {"features", "data", "models", "smoothing"},
     "smoothing": BASE,
     "recognition": BASE | {"features", "data", "models", "smoothing", "anticipation"},
     "viz": BASE,
     "evaluation": BASE | {"features", "data", "models", "anticipation", "smoothing", "recognition", "viz", "sim"},
+    "labeltool": BASE | {"features", "data", "models", "smoothing", "recognition", "viz", "anticipation"},
+    "live": BASE | {"features", "data", "models", "anticipation", "smoothing", "recognition", "capture", "viz"},
 }
 
 

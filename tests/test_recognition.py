@@ -154,3 +154,15 @@ def test_bad_times_and_mismatched_smoothers_are_refused(session, models, hmm):
         recognize(model, session, [2.0], smoother=hmm.online(score_kind="decision"))
     with pytest.raises(HaraInputError, match="is not fitted yet"):
         recognize(create("hgb"), session, [2.0])
+
+
+def test_every_10_hz_step_s_window_holds_what_its_gaze_interpolation_needs(session, models):
+    # Through blinks too: the first valid gaze sample after a step decides whether the step has
+    # gaze, however far after it lies.
+    model = models["hgb"]
+    times = _grid(session)[:400]
+    whole = model.input_kind.compute(session, times)
+    for i, t in enumerate(times):
+        live = model.input_kind.compute(live_window(session, float(t), model), [t])
+        np.testing.assert_array_equal(live.valid[0], whole.valid[i], err_msg=f"t={t}")
+        np.testing.assert_array_equal(live.values[0], whole.values[i], err_msg=f"t={t}")

@@ -13,7 +13,20 @@ from collections.abc import Sequence
 
 import click
 
-from hara.cli import anticipation, capture, features, info, io, labels, predict, recognition, scene, simulate, view  # noqa: F401  (each module adds its commands to app)
+from hara.cli import (  # noqa: F401  (each module adds its commands to app)
+    anticipation,
+    capture,
+    features,
+    info,
+    io,
+    labels,
+    live,
+    predict,
+    recognition,
+    scene,
+    simulate,
+    view,
+)
 from hara.cli.app import app
 from hara.errors import HaraInputError
 

@@ -22,6 +22,7 @@ where its inputs came from.
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from hara.features.frames import LAGS_S
 from hara.features.schema import FEATURE_VERSION, FeatureSchema, svm_schema
 from hara.features.sequences import SEQUENCE_STEP_S, SEQUENCE_STEPS, SequenceInputs, sequence_inputs
 from hara.features.svm import SvmFeatures, svm_features
-from hara.recording import GAZE_MAX_GAP_S, Recording
+from hara.recording import GAZE_MAX_GAP_S, GazeStream, Recording
 
 #: The inputs of any kind.
 ModelInputs: TypeAlias = SvmFeatures | SequenceInputs
@@ -246,11 +247,30 @@ def input_window(recording: Recording, time_s: float, reach_s: float) -> Recordi
     """The stretch of ``recording`` that inputs at ``time_s`` read, reaching ``reach_s`` back.
 
     Inputs computed on it at ``time_s`` equal those of the whole recording: it holds the frames
-    and gaze samples from ``reach_s`` plus :data:`WINDOW_MARGIN_S` before ``time_s``, and those
-    up to ``2 * GAZE_MAX_GAP_S`` after it, which the gaze interpolation at ``time_s`` uses (a
-    live window has none after its newest frame and holds its newest sample instead).
+    and gaze samples from ``reach_s`` plus :data:`WINDOW_MARGIN_S` before ``time_s``, and the gaze
+    up to the first valid sample after ``time_s`` (at least ``2 * GAZE_MAX_GAP_S`` of it), which
+    decides the interpolation at ``time_s``: after a blink that sample is far away, and without
+    it the window would hold the last sample where the whole recording has no gaze.
     """
-    return recording.window(time_s - reach_s - WINDOW_MARGIN_S, time_s + 2.0 * GAZE_MAX_GAP_S)
+    gaze = recording.gaze
+    start_s, end_s = time_s - reach_s - WINDOW_MARGIN_S, time_s + 2.0 * GAZE_MAX_GAP_S
+    window = recording.window(start_s, end_s)
+    first = int(np.searchsorted(gaze.times_s, time_s, side="right"))
+    block = 32
+    while first < len(gaze):  # look ahead a block at a time: a blink lasts some samples, not the session
+        rows = slice(first, first + block)
+        valid = np.isfinite(gaze.origins[rows]).all(axis=1) & np.isfinite(gaze.far_points[rows]).all(axis=1) \
+            & np.isfinite(gaze.times_s[rows]) & (gaze.confidence[rows] > 0.0)
+        if valid.any():
+            needed = first + int(np.argmax(valid))
+            if gaze.times_s[needed] >= end_s:  # beyond the frames' end: the gaze stream reaches further
+                rows = slice(int(np.searchsorted(gaze.times_s, start_s, side="left")), needed + 1)
+                window = dataclasses.replace(window, gaze=GazeStream(
+                    gaze.times_s[rows].copy(), gaze.origins[rows].copy(), gaze.far_points[rows].copy(),
+                    gaze.confidence[rows].copy()))
+            break
+        first += block
+    return window
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,199 @@
+"""Feeding the live loop: a replayed session, or live sources (NatNet and Pupil, LSL, a test's).
+
+:func:`replay` plays a :class:`~hara.recording.Recording` into a :class:`~hara.live.loop.LiveLoop`
+as it would arrive: frames and gaze samples in session-time order, each gaze sample before
+the frames after it. At ``speed`` > 0 it is paced against the clock (1: real time); at
+``speed`` 0 it runs as fast as possible, one frame at a time, so that with
+``catch_up=True`` every step is computed on exactly the data a live stream would have had.
+
+:func:`run_sources` polls the recorder's sources (:class:`~hara.capture.recorder.MocapSource`,
+:class:`~hara.capture.recorder.GazeSource`) as the recorder does: session time is host time
+minus the start, gaze reaches the world through the headset's poses from the motion-capture
+stream (:class:`~hara.capture.recorder.HeadsetTrack`). Both publish the status about once a
+second and once at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hara.capture.natnet.client import NatNetClient, ReceivedFrame
+from hara.capture.recorder import GazeSource, HeadsetTrack, MocapSource
+from hara.live.loop import LiveLoop
+from hara.live.messages import StatusMessage
+from hara.recording import Recording
+
+FloatArray = NDArray[np.float64]
+
+#: The longest sleep between polls, seconds.
+POLL_S = 0.002
+#: Gaze is polled at least this often when no frames arrive, seconds.
+GAZE_POLL_S = 0.02
+#: Seconds between status messages.
+STATUS_EVERY_S = 1.0
+
+OnStatus = Callable[[StatusMessage], None]
+
+
+def replay(loop: LiveLoop, recording: Recording, *, speed: float = 1.0, duration_s: float | None = None,
+           stop: threading.Event | None = None, on_status: OnStatus | None = None,
+           status_every_s: float = STATUS_EVERY_S) -> StatusMessage:
+    """Play ``recording`` into ``loop`` at ``speed`` times real time (0: as fast as possible); the final status.
+
+    Stops at the end of the recording (then runs the last steps, :meth:`LiveLoop.finish`), after
+    ``duration_s`` of wall-clock time, or when ``stop`` is set.
+    """
+    times, gaze = recording.times_s, recording.gaze
+    clock = loop.clock
+    started = clock()
+    next_status = started + status_every_s
+    frame, sample = 0, 0
+    first = float(times[0]) if len(recording) else 0.0
+
+    def feed(until_s: float, frames_until: int) -> None:
+        nonlocal frame, sample
+        due = int(np.searchsorted(gaze.times_s, until_s, side="right"))
+        now = clock()
+        if due > sample:
+            part = slice(sample, due)
+            loop.add_gaze(gaze.times_s[part], gaze.origins[part], gaze.far_points[part], gaze.confidence[part],
+                          arrival_s=now)
+            sample = due
+        if frames_until > frame:
+            part = slice(frame, frames_until)
+            loop.add_frames(times[part], recording.object_poses[part], recording.joint_poses[part], arrival_s=now)
+            frame = frames_until
+
+    while frame < len(recording):
+        now = clock()
+        if (stop is not None and stop.is_set()) or (duration_s is not None and now - started >= duration_s):
+            break
+        if speed > 0:
+            session_now = first + (now - started) * speed
+            feed(session_now, int(np.searchsorted(times, session_now, side="right")))
+        else:
+            feed(float(times[frame]), frame + 1)
+        loop.step()
+        if now >= next_status:
+            message = loop.publish_status()
+            if on_status is not None:
+                on_status(message)
+            next_status = now + status_every_s
+        if speed > 0 and frame < len(recording):
+            wait = (float(times[frame]) - first) / speed - (clock() - started)
+            time.sleep(min(max(wait, 0.0), POLL_S))
+    if frame >= len(recording):
+        feed(math.inf, len(recording))
+        loop.finish()
+    final = loop.publish_status()
+    if on_status is not None:
+        on_status(final)
+    return final
+
+
+class StampedClient:
+    """A :class:`~hara.capture.natnet.client.NatNetClient` that remembers when the frames of its last poll arrived.
+
+    The recorder's NatNet source gives frames host times from Motive's clock; the latency of
+    a live message runs from the packet's arrival, which the client stamps (``host_time_s``).
+    Everything but :meth:`poll` is the client's.
+    """
+
+    def __init__(self, client: NatNetClient) -> None:
+        self._client = client
+        self.arrivals: FloatArray = np.zeros(0)
+
+    def poll(self) -> list[ReceivedFrame]:
+        received = self._client.poll()
+        self.arrivals = np.array([r.host_time_s for r in received], dtype=np.float64)
+        return received
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._client, name)
+
+    def as_client(self) -> NatNetClient:
+        """This object typed as the client it stands for (what the NatNet source takes)."""
+        return cast(NatNetClient, self)
+
+
+def run_sources(loop: LiveLoop, mocap: MocapSource, gaze: GazeSource | None = None, *, start_s: float,
+                duration_s: float | None = None, stop: threading.Event | None = None,
+                on_status: OnStatus | None = None, status_every_s: float = STATUS_EVERY_S,
+                arrivals: Callable[[], FloatArray] | None = None) -> StatusMessage:
+    """Poll live sources into ``loop`` until ``duration_s`` (wall clock) has passed or ``stop`` is set; the final status.
+
+    Parameters
+    ----------
+    loop : LiveLoop
+        Its clock must be the one the sources stamp host times with.
+    mocap : MocapSource
+    gaze : GazeSource, optional
+    start_s : float
+        The host time of session time 0.
+    arrivals : callable, optional
+        The arrival times (n,) of the frames of the last ``mocap.poll()`` (a :class:`StampedClient`'s);
+        default: the time of the poll.
+    """
+    clock = loop.clock
+    track = HeadsetTrack()
+    next_status = clock() + status_every_s
+    gaze_polled = -math.inf
+
+    def sources() -> dict[str, object]:
+        out: dict[str, object] = {"mocap_counters": mocap.counters(), "mocap_alive": mocap.alive}
+        if gaze is not None:
+            out |= {"gaze_counters": gaze.counters(), "gaze_alive": gaze.alive}
+        return out
+
+    while True:
+        now = clock()
+        if (stop is not None and stop.is_set()) or (duration_s is not None and now - start_s >= duration_s):
+            break
+        # Gaze waits for the headset poses at its times, so it is polled when frames came (or now and then).
+        frames = _poll_mocap(loop, mocap, track, start_s, arrivals)
+        taken = frames
+        if gaze is not None and (frames or now - gaze_polled >= GAZE_POLL_S):
+            taken += _poll_gaze(loop, gaze, track, start_s)
+            gaze_polled = now
+        loop.step()
+        if now >= next_status:
+            message = loop.publish_status(**sources())
+            if on_status is not None:
+                on_status(message)
+            next_status = now + status_every_s
+        if not taken:
+            time.sleep(POLL_S)
+    final = loop.publish_status(**sources())
+    if on_status is not None:
+        on_status(final)
+    return final
+
+
+def _poll_mocap(loop: LiveLoop, mocap: MocapSource, track: HeadsetTrack, start_s: float,
+                arrivals: Callable[[], FloatArray] | None) -> int:
+    frames = mocap.poll()
+    taken = len(frames)
+    if taken:
+        stamps = arrivals() if arrivals is not None else None
+        arrival: FloatArray | float = stamps if stamps is not None and stamps.size == taken else loop.clock()
+        loop.add_frames(frames.host_times_s - start_s, frames.object_poses, frames.joint_poses, arrival_s=arrival)
+        if frames.headset_poses is not None:
+            track.add(frames.host_times_s, frames.headset_poses)  # on the sources' clock, as the recorder keeps it
+    return taken
+
+
+def _poll_gaze(loop: LiveLoop, gaze: GazeSource, track: HeadsetTrack, start_s: float) -> int:
+    samples = gaze.poll(track)
+    if len(samples):
+        loop.add_gaze(samples.host_times_s - start_s, samples.origins, samples.far_points, samples.confidence)
+    return len(samples)
+
+
+__all__ = ["POLL_S", "STATUS_EVERY_S", "StampedClient", "replay", "run_sources"]
