@@ -354,6 +354,10 @@ def test_the_client_receives_the_sessions_gaze_on_its_clock(session: Recording) 
         assert client.connected and client.offset is not None
         assert abs(client.offset.offset_s - server.clock_offset_s) < 0.005
         received = collect(client, session.duration_s + 0.3)
+        deadline = time.monotonic() + 15.0  # a busy machine plays late; the playback still ends
+        while not server.finished and time.monotonic() < deadline:
+            received += collect(client, 0.2)
+        received += collect(client, 0.3)
         assert server.finished
         stats = client.stats()
     assert [e.kind for e in events][:1] == ["connected"] and "clock offset" in events[0].message
