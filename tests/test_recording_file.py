@@ -137,3 +137,64 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     assert len(back) >= appended - 120 - 12
     np.testing.assert_allclose(back.times_s, np.arange(len(back)) / 120)
     np.testing.assert_allclose(back.object_poses[:, 0, 0], np.arange(len(back)))
+
+
+_RELABEL_SCRIPT = """
+import sys
+import numpy as np
+from hara.labels import LabelVocabulary, Segments
+from hara.recording_file import write_labels
+path, count = sys.argv[1], 0
+while True:  # alternately 3 and 5 segments, each write reported once it is done
+    k = 3 + 2 * (count % 2)
+    write_labels(path, Segments(np.linspace(0.0, 0.5, k + 1), np.arange(k) % 3, LabelVocabulary()))
+    count += 1
+    print(count, flush=True)
+"""
+
+
+def test_write_labels_replaces_in_one_step_even_under_sigkill(tmp_path, recording):
+    path = tmp_path / "labels.h5"
+    write_recording(path, recording.with_labels(Segments.single(0.0, 0.5)))
+    frames = read_recording(path).times_s
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        proc = subprocess.Popen([sys.executable, "-c", _RELABEL_SCRIPT, str(path)], stdout=subprocess.PIPE, text=True)
+        assert proc.stdout is not None
+        assert int(proc.stdout.readline()) >= 1  # running: now kill it somewhere inside a later write
+        time.sleep(float(rng.uniform(0.0, 0.05)))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        back = read_recording(path)  # always readable, every stream intact, labels old or new
+        np.testing.assert_array_equal(back.times_s, frames)
+        assert back.labels is not None and len(back.labels) in (3, 5)
+        np.testing.assert_allclose(back.labels.boundaries_s, np.linspace(0.0, 0.5, len(back.labels) + 1))
+    write_labels(path, Segments.single(0.0, 0.5))  # and the copies the killed writers left are cleared away
+    assert not list(tmp_path.glob(".labels.h5.labels-*.tmp"))
+
+
+def test_write_labels_resizes_the_datasets_and_keeps_the_mode(tmp_path, recording):
+    path = tmp_path / "s.h5"
+    write_recording(path, recording)
+    path.chmod(0o640)
+    vocab = LabelVocabulary(("idle", "lift"), "idle")
+    many = Segments(np.linspace(0.0, 0.5, 601), np.arange(600) % 2, vocab)
+    for _ in range(3):
+        write_labels(path, Segments.single(0.0, 0.5, vocab))
+        write_labels(path, many)
+    assert path.stat().st_mode & 0o777 == 0o640
+    back = read_recording(path).labels
+    assert back is not None and back.vocabulary == vocab and len(back) == 600
+    assert not list(tmp_path.glob(".*.tmp"))
+    with h5py.File(path, "r") as root:
+        assert root["labels/label_ids"].maxshape == (None,)
+
+
+def test_write_labels_refuses_what_is_not_a_recording(tmp_path):
+    text = tmp_path / "notes.h5"
+    text.write_text("hello")
+    with pytest.raises(HaraInputError, match="notes.h5: not an HDF5 file"):
+        write_labels(text, Segments.single(0.0, 1.0))
+    with pytest.raises(HaraInputError, match="gone.h5: no such file"):
+        write_labels(tmp_path / "gone.h5", Segments.single(0.0, 1.0))
+    assert text.read_text() == "hello"

@@ -9,6 +9,8 @@ opens what such a writer left behind.
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -326,17 +328,87 @@ def write_recording(path: str | Path, recording: Recording, *, force: bool = Fal
 
 
 def write_labels(path: str | Path, labels: Segments) -> None:
-    """Replace the labels stored in an existing recording file."""
+    """Replace the labels stored in an existing recording file, atomically.
+
+    The file is copied beside itself, the copy's labels are replaced (the datasets resized and
+    overwritten, the vocabulary attributes rewritten), the copy is flushed to disk and renamed
+    over the file. A crash (even SIGKILL) at any moment leaves either the old file or the new
+    one, never a file without labels or a damaged one.
+
+    Raises
+    ------
+    HaraInputError
+        When the file is missing or not a readable hara recording, or its folder is not writable.
+    """
     path = Path(path)
-    with _open(path, mode="r+") as root:
+    with _open(path) as root:
         _check_layout(root, path)
-        if "labels" in root:
-            del root["labels"]
-        group = root.create_group("labels")
-        group.attrs["vocabulary"] = json.dumps(list(labels.vocabulary.names))
-        group.attrs["background"] = labels.vocabulary.background
-        group.create_dataset("boundaries_s", data=labels.boundaries_s, maxshape=(None,), chunks=(256,))
-        group.create_dataset("label_ids", data=labels.label_ids.astype(np.int32), maxshape=(None,), chunks=(256,))
+    _remove_stale_copies(path)
+    # Same folder, so the rename stays on one file system; the name tells a leftover apart.
+    temporary = path.with_name(f".{path.name}.labels-{os.getpid()}.tmp")
+    try:
+        shutil.copyfile(path, temporary)
+        shutil.copymode(path, temporary)
+        with h5py.File(temporary, "r+") as root:
+            _store_labels(root, labels)
+        with temporary.open("rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except OSError as exc:
+        raise HaraInputError(f"{path}: cannot store the labels ({exc}).") from exc
+    finally:
+        temporary.unlink(missing_ok=True)
+    _fsync_folder(path.parent)
+
+
+def _remove_stale_copies(path: Path) -> None:
+    """Remove the copies that writers killed in the middle of :func:`write_labels` left beside ``path``."""
+    for leftover in path.parent.glob(f".{path.name}.labels-*.tmp"):
+        pid = leftover.name.rsplit("-", 1)[-1].removesuffix(".tmp")
+        if pid.isdigit() and not _process_alive(int(pid)):
+            leftover.unlink(missing_ok=True)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, but another user's
+        return True
+    return True
+
+
+def _store_labels(root: h5py.File, labels: Segments) -> None:
+    """Overwrite the labels group of an open file in place (resizing its datasets) or create it."""
+    group = root.require_group("labels")
+    group.attrs["vocabulary"] = json.dumps(list(labels.vocabulary.names))
+    group.attrs["background"] = labels.vocabulary.background
+    columns: dict[str, NDArray[Any]] = {"boundaries_s": labels.boundaries_s.astype(np.float64),
+                                        "label_ids": labels.label_ids.astype(np.int32)}
+    for name, values in columns.items():
+        dataset = group.get(name)
+        resizable = isinstance(dataset, h5py.Dataset) and dataset.maxshape == (None,) and dataset.dtype == values.dtype
+        if not resizable:
+            if name in group:
+                del group[name]
+            group.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(256,), dtype=values.dtype)
+        group[name].resize(values.size, axis=0)
+        group[name][:] = values
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (a power cut right after it keeps the new name)."""
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:  # a folder that cannot be opened (some file systems): the rename still happened
+        return
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass
+    finally:
+        os.close(descriptor)
 
 
 def _open(path: Path, *, mode: str = "r") -> h5py.File:

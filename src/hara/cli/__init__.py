@@ -19,6 +19,7 @@ from hara.cli import (  # noqa: F401  (each module adds its commands to app)
     features,
     info,
     io,
+    label_tool,
     labels,
     live,
     predict,
