@@ -100,12 +100,13 @@ def bench_open_and_scrub(app, path: Path, view: str) -> dict[str, float | str]: 
         times = middle + 0.1 * np.arange(300) + (40.0 if whole else 0.0)
         started = time.perf_counter()
         for t in times:
+            before = swapped[0]
             window.seek(float(t))
             if whole:
                 window.repaint()  # every widget, synchronously, changed or not
             app.processEvents()  # Qt paints what changed
-            if isinstance(scene, SceneView3D):  # and the 3D frame reaches the screen
-                before, deadline = swapped[0], time.perf_counter() + 1.0
+            if isinstance(scene, SceneView3D):  # and the 3D frame of this step reaches the screen
+                deadline = time.perf_counter() + 1.0
                 while swapped[0] == before and time.perf_counter() < deadline:
                     app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 5)
         rates[whole] = times.size / (time.perf_counter() - started)

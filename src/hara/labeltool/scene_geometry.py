@@ -127,7 +127,7 @@ def object_mesh(obj: SceneObject, *, sides: int = 20) -> tuple[NDArray[np.float6
         vertices = box_corners(np.array([0, 0, 0, 0, 0, 0, 1.0]), obj.size)
         quads = BOX_FACES
         faces = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-        return vertices, faces.astype(np.int64)
+        return vertices, outward(vertices, faces.astype(np.int64))
     angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
     ring = np.stack([half[0] * np.cos(angles), half[1] * np.sin(angles)], axis=1)
     bottom = np.concatenate([ring, np.full((sides, 1), -half[2])], axis=1)
@@ -139,7 +139,28 @@ def object_mesh(obj: SceneObject, *, sides: int = 20) -> tuple[NDArray[np.float6
                                  np.stack([k, sides + following, sides + k], axis=1)])
     caps = np.concatenate([np.stack([np.full(sides, 2 * sides), following, k], axis=1),
                            np.stack([np.full(sides, 2 * sides + 1), sides + k, sides + following], axis=1)])
-    return vertices, np.concatenate([side_faces, caps]).astype(np.int64)
+    return vertices, outward(vertices, np.concatenate([side_faces, caps]).astype(np.int64))
+
+
+def outward(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The triangles of a convex mesh wound counter-clockwise seen from outside (what face culling keeps).
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (V, 3)
+    faces : ndarray of int, shape (F, 3)
+
+    Returns
+    -------
+    ndarray of int, shape (F, 3)
+        ``faces`` with the last two corners swapped where the normal pointed inwards.
+    """
+    corners = vertices[faces]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    inwards = np.einsum("fk,fk->f", normals, corners.mean(axis=1) - vertices.mean(axis=0)) < 0
+    fixed = faces.copy()
+    fixed[inwards] = faces[inwards][:, [0, 2, 1]]
+    return fixed
 
 
 def outlines_2d(points: npt.ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:

@@ -112,9 +112,17 @@ def _names_item(names: list[str]) -> Any:
             painter.setPen(QtGui.QColor(25, 25, 25))
             painter.setFont(self.font)
             painter.setRenderHint(QtGui.QPainter.RenderHint.TextAntialiasing)
+            metrics = QtGui.QFontMetrics(self.font)
+            placed: list[QtCore.QRect] = []
             for name, point, shown in zip(self.names, self.points.tolist(), self.shown.tolist(), strict=True):
-                if shown:
-                    painter.drawText(project.map(QtGui.QVector3D(*point)).toPointF(), name)
+                if not shown:
+                    continue
+                at = project.map(QtGui.QVector3D(*point)).toPoint()
+                box = metrics.boundingRect(name).translated(at)
+                while any(box.intersects(other) for other in placed):  # names of objects close together: stacked
+                    box.translate(0, metrics.height())
+                placed.append(box)
+                painter.drawText(box.bottomLeft() - QtCore.QPoint(0, metrics.descent()), name)
             painter.end()
 
     return NamesItem()
@@ -150,7 +158,11 @@ class SceneView3D(QtWidgets.QWidget):
         self._face_owner = self._owner[self._faces[:, 0]]
         self._face_colors = np.concatenate([face_colors(vertices, faces, _rgba(obj.color, 1.0))
                                             for (vertices, faces), obj in zip(meshes, objects, strict=True)])
-        self._mesh = gl.GLMeshItem(smooth=False, shader=None, drawEdges=False, glOptions="opaque")
+        from OpenGL import GL
+
+        # closed, outward-wound meshes: the faces turned away are culled, half the pixels to fill
+        self._mesh = gl.GLMeshItem(smooth=False, shader=None, drawEdges=False,
+                                   glOptions={GL.GL_DEPTH_TEST: True, GL.GL_BLEND: False, GL.GL_CULL_FACE: True})
         self.view.addItem(self._mesh)
         # all boxes' 12 edges (not the triangles' diagonals) as one item, in each object's darker colour
         self._edge_colors = np.repeat([_darker(obj.color) for obj in objects], 2 * len(BOX_EDGES), axis=0)
@@ -267,6 +279,7 @@ class SceneView2D(QtWidgets.QWidget):
             self._lines[side] = lines
             self._plots[side] = plot
             layout.addWidget(plot)
+        self._names_text = [obj.name for obj in recording.scene.objects]
         for obj in recording.scene.objects:
             name = pg.TextItem(obj.name, color=(30, 30, 30), anchor=(0.5, 0.5))
             name.setZValue(60)
@@ -301,11 +314,20 @@ class SceneView2D(QtWidgets.QWidget):
             for n in range(2):
                 trail = frame.hand_trails[n][:, axes] if n < len(frame.hand_trails) else np.zeros((0, 2))
                 lines[f"trail{n}"].setData(trail[:, 0], trail[:, 1])
-        for n, name in enumerate(self._names):
+        view_box = self._plots["top"].getPlotItem().getViewBox()
+        placed: list[QtCore.QRectF] = []
+        for n in np.argsort(-corners[:, :, 2].max(axis=1)):  # the highest object's name where it is
+            name = self._names[n]
             name.setVisible(bool(tracked[n]))
-            if tracked[n]:
-                corners = frame.object_corners[n]
-                name.setPos(float(corners[:, 0].mean()), float(corners[:, 1].mean()))
+            if not tracked[n]:
+                continue
+            centre = view_box.mapViewToScene(QtCore.QPointF(*corners[n, :, :2].mean(axis=0).tolist()))
+            box = QtCore.QRectF(0, 0, 7.0 * len(self._names_text[n]), 14.0)
+            box.moveCenter(centre)
+            while any(box.intersects(other) for other in placed):  # objects on top of each other: names stacked
+                box.translate(0.0, 14.0)
+            placed.append(box)
+            name.setPos(view_box.mapSceneToView(box.center()))
 
 
 def _grid_lines(low: NDArray[np.float64], high: NDArray[np.float64], spacing_m: float = 0.5) -> Any:

@@ -212,7 +212,7 @@ class DetailStrip(QtWidgets.QWidget):
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.plot)
-        self.set_model(None, LabelVocabulary())
+        self.set_model(None)
 
     @property
     def rows(self) -> int:
@@ -221,7 +221,7 @@ class DetailStrip(QtWidgets.QWidget):
             return 1
         return 2 + len(self._prelabels.segments.vocabulary)
 
-    def set_model(self, prelabels: PreLabels | None, vocabulary: LabelVocabulary) -> None:
+    def set_model(self, prelabels: PreLabels | None) -> None:
         """Show (or hide) a model's rows: its labels and its per-class scores (0..1, posteriors where known)."""
         self._prelabels = prelabels
         self._scores = None

@@ -193,7 +193,7 @@ class LabelWindow(QtWidgets.QMainWindow):
         self.scene_view = make_scene_view(recording, self.view_choice)
         self.scene_holder.addWidget(self.scene_view)
         self.overview.set_span(session.start_s, session.end_s)
-        self.detail.set_model(session.prelabels, session.editor.vocabulary)
+        self.detail.set_model(session.prelabels)
         self._vocabulary_shown = None
         self.labels_changed()
         self.seek(session.start_s if time_s is None else time_s)
