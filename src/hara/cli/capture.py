@@ -43,7 +43,7 @@ def status_printer() -> Callable[[str], None]:
     return show
 
 
-def _parse_version(text: str) -> tuple[int, int]:
+def parse_version(text: str) -> tuple[int, int]:
     try:
         major, minor = (int(part) for part in text.split("."))
     except ValueError:
@@ -128,7 +128,7 @@ def _natnet_server(recording: Any, *, host: str, command_port: int, data_port: i
         headset = recording.joint_poses[:, head] if head is not None and recording.scene.headset_id is not None else None
         feed = RecordingFeed(recording, loop=True, headset_poses=headset)
     return NatNetServer(feed, host=host, command_port=command_port, data_port=data_port, speed=speed,
-                        version=_parse_version(natnet_version), multicast_group=multicast_group,
+                        version=parse_version(natnet_version), multicast_group=multicast_group,
                         multicast_interface=interface, on_event=say)
 
 
@@ -315,7 +315,7 @@ def serve_natnet(from_path: Path | None, simulate: bool, scenario_file: Path | N
                  speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                  multicast_group: str | None, interface: str | None, natnet_version: str) -> None:
     """A stand-in Motive: answers NatNet's command port and streams frames in real time (or --speed X)."""
-    _parse_version(natnet_version)
+    parse_version(natnet_version)
     recording = _served_recording(from_path, simulate, scenario_file, seed)
     server = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
@@ -360,7 +360,7 @@ def serve_both(from_path: Path | None, simulate: bool, scenario_file: Path | Non
                speed: float, duration_s: float | None, lsl: bool, host: str, command_port: int, data_port: int,
                multicast_group: str | None, interface: str | None, natnet_version: str, port: int) -> None:
     """Both stand-ins on one clock: Motive (NatNet) and Pupil Capture streaming the same session."""
-    _parse_version(natnet_version)
+    parse_version(natnet_version)
     recording = _served_recording(from_path, simulate, scenario_file, seed)
     natnet = _natnet_server(recording, host=host, command_port=command_port, data_port=data_port,
                             multicast_group=multicast_group, interface=interface, natnet_version=natnet_version,
@@ -425,26 +425,41 @@ def record(natnet_host: str | None, lsl_names: tuple[str, ...], command_port: in
                    connect_timeout=connect_timeout, out_path=out_path, force=force)
 
 
+def natnet_scene(client: Any, scene: Any, *, host: str, command_port: int, local_ip: str, timeout_s: float) -> Any:
+    """Wait for Motive's answer and give the scene: ``scene``, or one made from Motive's model definitions.
+
+    Raises
+    ------
+    HaraInputError
+        When Motive does not answer within ``timeout_s``.
+    """
+    from hara.capture.sources import scene_from_definitions
+
+    if not client.wait_ready(timeout_s):
+        raise HaraInputError(f"{host}:{command_port}: no answer from Motive within {timeout_s:g} s "
+                             f"(is it streaming, with this command port, and is --local {local_ip} this "
+                             "computer's address on Motive's network?).")
+    if scene is None:
+        assert client.definitions is not None
+        scene, notes = scene_from_definitions(client.definitions)
+        for note in notes:
+            say(note)
+    return scene
+
+
 def _record_natnet(natnet_host: str, scene: Any, *, command_port: int, data_port: int, multicast_group: str | None,
                    local_ip: str, natnet_version: str, pupil_address: str | None, min_confidence: float,
                    duration_s: float | None, connect_timeout: float, out_path: Path, force: bool) -> None:
     from hara.capture.natnet.client import NatNetClient
-    from hara.capture.sources import NatNetMocap, PupilGaze, scene_from_definitions
+    from hara.capture.sources import NatNetMocap, PupilGaze
 
     client = NatNetClient(natnet_host, command_port=command_port, data_port=data_port, local_ip=local_ip,
-                          multicast_group=multicast_group, version=_parse_version(natnet_version), on_event=say)
-    pupil = _pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
+                          multicast_group=multicast_group, version=parse_version(natnet_version), on_event=say)
+    pupil = pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
     client.start()
     try:
-        if not client.wait_ready(connect_timeout):
-            raise HaraInputError(f"{natnet_host}:{command_port}: no answer from Motive within {connect_timeout:g} s "
-                                 f"(is it streaming, with this command port, and is --local {local_ip} this "
-                                 "computer's address on Motive's network?).")
-        if scene is None:
-            assert client.definitions is not None
-            scene, notes = scene_from_definitions(client.definitions)
-            for note in notes:
-                say(note)
+        scene = natnet_scene(client, scene, host=natnet_host, command_port=command_port, local_ip=local_ip,
+                             timeout_s=connect_timeout)
         info = client.server_info
         metadata = {"natnet_server": f"{natnet_host}:{command_port}",
                     "natnet_app": "" if info is None else f"{info.app_name} {'.'.join(map(str, info.app_version))}",
@@ -508,7 +523,7 @@ def _run_recorder(out_path: Path, scene: Any, source: str, metadata: dict[str, s
                f"{status.mocap.get('dropped', 0)} dropped, {status.mocap.get('reconnects', 0)} reconnects")
 
 
-def _pupil_client(address: str | None, *, clock: Callable[[], float], min_confidence: float) -> Any:
+def pupil_client(address: str | None, *, clock: Callable[[], float], min_confidence: float) -> Any:
     if address is None:
         return None
     from hara.capture.pupil.client import PupilClient

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from hara.cli.app import app
-from hara.cli.capture import _parse_version, _pupil_client, say, status_printer, stop_on_signals
+from hara.cli.capture import natnet_scene, parse_version, pupil_client, say, status_printer, stop_on_signals
 from hara.errors import HaraInputError
 
 if TYPE_CHECKING:
@@ -256,25 +256,18 @@ def _run_natnet(host: str, recognizer: Recognizer, scorer: Recognizer, fallback:
                 pupil_address: str | None, min_confidence: float,
                 duration_s: float | None) -> tuple[LiveLoop, StatusMessage]:
     from hara.capture.natnet.client import NatNetClient
-    from hara.capture.sources import NatNetMocap, PupilGaze, scene_from_definitions
+    from hara.capture.sources import NatNetMocap, PupilGaze
     from hara.live.sources import StampedClient, run_sources
     from hara.scene import load_scene
 
     scene = load_scene(scene_file) if scene_file is not None else None
     client = NatNetClient(host, command_port=command_port, data_port=data_port, local_ip=local_ip,
-                          version=_parse_version(natnet_version), on_event=say)
-    pupil = _pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
+                          version=parse_version(natnet_version), on_event=say)
+    pupil = pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
     client.start()
     try:
-        if not client.wait_ready(connect_timeout):
-            raise HaraInputError(f"{host}:{command_port}: no answer from Motive within {connect_timeout:g} s (is it "
-                                 f"streaming, with this command port, and is --local {local_ip} this computer's "
-                                 "address on Motive's network?).")
-        if scene is None:
-            assert client.definitions is not None
-            scene, notes = scene_from_definitions(client.definitions)
-            for note in notes:
-                say(note)
+        scene = natnet_scene(client, scene, host=host, command_port=command_port, local_ip=local_ip,
+                             timeout_s=connect_timeout)
         gaze = None
         if pupil is not None:
             pupil.start()
