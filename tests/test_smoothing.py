@@ -120,3 +120,10 @@ def test_the_online_smoother_holds_a_label_through_a_blip_and_refuses_bad_rows()
         online.step([0.1, 0.2, 0.7])
     with pytest.raises(HaraInputError, match="Unknown score kind 'logits'"):
         hmm.online(score_kind="logits")
+
+
+def test_counts_of_the_wrong_shape_are_refused():
+    with pytest.raises(HaraInputError, match=r"Label transition counts must be \(L, L\) and start counts \(L,\)"):
+        HmmSmoother.from_counts(np.ones((3, 2)), np.ones(3))
+    with pytest.raises(HaraInputError, match="non-negative"):
+        HmmSmoother.from_counts(-np.ones((2, 2)), np.ones(2))
