@@ -3,6 +3,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -198,3 +199,28 @@ def test_write_labels_refuses_what_is_not_a_recording(tmp_path):
     with pytest.raises(HaraInputError, match="gone.h5: no such file"):
         write_labels(tmp_path / "gone.h5", Segments.single(0.0, 1.0))
     assert text.read_text() == "hello"
+
+
+def test_read_recording_header_matches_the_whole_read(tmp_path: Path) -> None:
+    from hara.recording_file import read_recording_header
+    from hara.sim import simulate_session
+
+    recording = simulate_session(seed=3, duration_s=20.0)
+    path = tmp_path / "s.h5"
+    write_recording(path, recording)
+    header = read_recording_header(path)
+    assert header.n_frames == len(recording)
+    assert header.first_time_s == recording.times_s[0]
+    assert header.last_time_s == recording.times_s[-1]
+    assert header.labels is not None and recording.labels is not None
+    np.testing.assert_array_equal(header.labels.boundaries_s, recording.labels.boundaries_s)
+    assert header.scene.object_names == recording.scene.object_names
+
+
+def test_read_recording_header_refuses_a_file_that_is_not_a_recording(tmp_path: Path) -> None:
+    from hara.recording_file import read_recording_header
+
+    path = tmp_path / "x.h5"
+    path.write_bytes(b"not hdf5 at all")
+    with pytest.raises(HaraInputError, match="not an HDF5 file"):
+        read_recording_header(path)

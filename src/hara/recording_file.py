@@ -13,6 +13,7 @@ import os
 import shutil
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -505,6 +506,60 @@ def read_recording(path: str | Path) -> Recording:
         )
     except HaraInputError as exc:
         raise HaraInputError(f"{path}: {exc}") from exc
+
+
+@dataclass(frozen=True)
+class RecordingHeader:
+    """What a recording file says about itself, read without its streams (for opening a window fast).
+
+    Attributes
+    ----------
+    scene : Scene
+    labels : Segments or None
+    n_frames : int
+    first_time_s, last_time_s : float
+        The first and last frame times (NaN when there are no frames).
+    metadata : dict of str to str
+    """
+
+    scene: Scene
+    labels: Segments | None
+    n_frames: int
+    first_time_s: float
+    last_time_s: float
+    metadata: dict[str, str]
+
+
+def read_recording_header(path: str | Path) -> RecordingHeader:
+    """Read the scene, labels, frame count and span of a recording file, not its frames.
+
+    Raises
+    ------
+    HaraInputError
+        As :func:`read_recording` for a file that is not a readable recording.
+    """
+    path = Path(path)
+    with _open(path) as root:
+        _check_layout(root, path)
+        try:
+            scene = scene_from_yaml(_text(root.attrs["scene_yaml"]), source=f"{path} (scene)")
+            labels = _read_labels(root, path)
+            times = root["mocap/times_s"]
+            n = int(times.shape[0])
+            first = float(times[0]) if n else float("nan")
+            last = float(times[n - 1]) if n else float("nan")
+            if n and not np.isfinite(last):  # the NaN-time tail of a crashed writer
+                finite = np.flatnonzero(np.isfinite(times[:]))
+                n = int(finite[-1]) + 1 if finite.size else 0
+                last = float(times[n - 1]) if n else float("nan")
+            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
+        except (KeyError, OSError, ValueError) as exc:
+            if isinstance(exc, HaraInputError):
+                raise
+            raise HaraInputError(f"{path}: the recording is damaged ({exc}).") from exc
+    if not isinstance(metadata, dict):
+        raise HaraInputError(f"{path}: the recording's metadata must be a JSON object. Got {type(metadata).__name__}.")
+    return RecordingHeader(scene, labels, n, first, last, {str(k): str(v) for k, v in metadata.items()})
 
 
 def is_recording_file(path: str | Path) -> bool:
