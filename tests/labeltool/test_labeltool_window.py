@@ -31,6 +31,7 @@ def open_window(qtbot, paths, **options) -> LabelWindow:
     options.setdefault("view", "2d")
     window = LabelWindow(paths, ask_on_close=False, **options)
     qtbot.addWidget(window)
+    window.wait_for_frames()  # the frames (and a model's pre-labels) arrive from a thread
     window.show()
     qtbot.waitExposed(window)
     window.activateWindow()

@@ -45,12 +45,12 @@ def application() -> object:
 
 
 def save_screenshot(window: object, out: Path, *, size: tuple[int, int] = SCREENSHOT_SIZE) -> None:
-    """Show ``window`` at ``size``, let it paint, and write it as a PNG.
+    """Wait for the frames, show ``window`` at ``size``, let it paint, and write it as a PNG.
 
     Raises
     ------
     HaraInputError
-        When the file cannot be written.
+        When the frames cannot be read, the model refuses the session, or the file cannot be written.
     """
     from PySide6 import QtCore, QtGui, QtWidgets
 
@@ -58,6 +58,7 @@ def save_screenshot(window: object, out: Path, *, size: tuple[int, int] = SCREEN
     from hara.labeltool.window import LabelWindow
 
     assert isinstance(window, LabelWindow)
+    window.wait_for_frames()  # a picture of the whole window, scene included
     window.resize(*size)
     window.show()
     window.redraw()

@@ -17,6 +17,7 @@ from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.predictions import Predictions, Recognition
 from hara.recording import Recording
+from hara.recording_file import RecordingHeader
 
 if TYPE_CHECKING:  # the models and their features load only when a model pre-labels
     from hara.models.base import Recognizer
@@ -124,19 +125,46 @@ def prelabels_from_predictions(predictions: Predictions, recording: Recording, *
 
 
 def session_span(recording: Recording) -> tuple[float, float]:
-    """The time the labels of ``recording`` cover: its own labels' span, else its frames'.
+    """The time the labels of ``recording`` cover: its own labels' span, else its frames' (:func:`frames_span`).
 
     Raises
     ------
     HaraInputError
         When the recording has neither labels nor frames.
     """
-    if recording.labels is not None:
-        return float(recording.labels.boundaries_s[0]), float(recording.labels.boundaries_s[-1])
-    if len(recording) == 0:
+    n = len(recording)
+    first, last = (float(recording.times_s[0]), float(recording.times_s[-1])) if n else (np.nan, np.nan)
+    return _labels_or_frames_span(recording.labels, first, last, n)
+
+
+def header_span(header: RecordingHeader) -> tuple[float, float]:
+    """The span :func:`session_span` gives, from a file's header alone (the same numbers, without the frames).
+
+    Raises
+    ------
+    HaraInputError
+        When the session has neither labels nor frames.
+    """
+    return _labels_or_frames_span(header.labels, header.first_time_s, header.last_time_s, header.n_frames)
+
+
+def _labels_or_frames_span(labels: Segments | None, first_time_s: float, last_time_s: float,
+                           n_frames: int) -> tuple[float, float]:
+    if labels is not None:
+        return float(labels.boundaries_s[0]), float(labels.boundaries_s[-1])
+    if n_frames == 0:
         raise HaraInputError("The session has no frames to label.")
-    start = float(recording.times_s[0])
-    return start, start + recording.duration_s
+    return frames_span(first_time_s, last_time_s, n_frames)
+
+
+def frames_span(first_time_s: float, last_time_s: float, n_frames: int) -> tuple[float, float]:
+    """From the first frame to the end of the last one, seconds (one mean frame period after it).
+
+    The mean period needs only the first and last times, so the header of a file gives the same
+    span as its frames; 1/120 s for a single frame.
+    """
+    period = (last_time_s - first_time_s) / (n_frames - 1) if n_frames > 1 else 1.0 / 120.0
+    return first_time_s, last_time_s + period
 
 
 def _check_vocabulary(vocabulary: LabelVocabulary, recording: Recording, source: str) -> None:

@@ -342,8 +342,8 @@ def _grid_lines(low: NDArray[np.float64], high: NDArray[np.float64], spacing_m: 
     return item
 
 
-def make_scene_view(recording: Recording, view: str) -> SceneView3D | SceneView2D:
-    """The 3D view when asked for or, with ``view="auto"``, when OpenGL works; the 2D view otherwise.
+def scene_view_kind(view: str) -> str:
+    """The scene view to make: "3d" when asked for or, with ``view="auto"``, when OpenGL works; "2d" otherwise.
 
     Raises
     ------
@@ -351,11 +351,16 @@ def make_scene_view(recording: Recording, view: str) -> SceneView3D | SceneView2
         When the 3D view is asked for where OpenGL does not work.
     """
     if view == "2d":
-        return SceneView2D(recording)
+        return "2d"
     if opengl_works():
-        return SceneView3D(recording)
+        return "3d"
     if view == "3d":
         platform = QtGui.QGuiApplication.platformName()
         raise HaraInputError(f"--view 3d needs OpenGL, which Qt's {platform!r} platform does not give here; "
                              "use --view 2d, or run under a display (Xvfb with Mesa on a server).")
-    return SceneView2D(recording)
+    return "2d"
+
+
+def make_scene_view(recording: Recording, kind: str) -> SceneView3D | SceneView2D:
+    """The scene view of ``kind`` (from :func:`scene_view_kind`) for ``recording``."""
+    return SceneView3D(recording) if kind == "3d" else SceneView2D(recording)

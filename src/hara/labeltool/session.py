@@ -17,9 +17,9 @@ from hara.errors import HaraInputError
 from hara.labels import Segments, read_labels_csv, write_labels_csv
 from hara.labeltool.journal import Autosaver, JournalEntry, pending_journal, remove_journal
 from hara.labeltool.model import LabelEditor
-from hara.labeltool.prelabel import PreLabels, session_span
+from hara.labeltool.prelabel import PreLabels, header_span
 from hara.recording import Recording
-from hara.recording_file import is_recording_file, read_recording, write_labels
+from hara.recording_file import RecordingHeader, is_recording_file, read_recording, read_recording_header, write_labels
 
 
 @dataclass
@@ -39,6 +39,10 @@ class LabelSession:
         Why a journal found on opening could not be read (it is left in place).
     prelabels : PreLabels or None
         A model's labeling, shown beneath the labels.
+    has_file_labels : bool
+        Whether the file carried labels a person made (:func:`has_person_labels`) when opened.
+    header : RecordingHeader or None
+        The file's header as read on opening (scene, frame count and span).
     """
 
     path: Path
@@ -49,6 +53,8 @@ class LabelSession:
     journal: JournalEntry | None = None
     journal_problem: str | None = None
     prelabels: PreLabels | None = None
+    has_file_labels: bool = False
+    header: RecordingHeader | None = None
 
     @classmethod
     def open(cls, path: str | Path, *, autosave_interval_s: float | None = None) -> tuple[LabelSession, Recording]:
@@ -59,19 +65,38 @@ class LabelSession:
         HaraInputError
             When the file is not a readable recording, or has no frames and no labels.
         """
+        session, _ = cls.open_header(path, autosave_interval_s=autosave_interval_s)
+        return session, read_recording(path)
+
+    @classmethod
+    def open_header(cls, path: str | Path, *,
+                    autosave_interval_s: float | None = None) -> tuple[LabelSession, RecordingHeader]:
+        """Set up the session from the file's header (scene, labels, frame span), without reading its frames.
+
+        What :meth:`open` sets up, in the time the header takes to read: the window opens with
+        this and reads the frames (:func:`hara.recording_file.read_recording`) in the background.
+
+        Raises
+        ------
+        HaraInputError
+            When the file is not a readable recording, or has no frames and no labels.
+        """
         path = Path(path)
-        recording = read_recording(path)
-        start, end = session_span(recording)
-        labels = recording.labels or Segments.single(start, end)
-        editor = LabelEditor(labels)
+        header = read_recording_header(path)
+        try:
+            start, end = header_span(header)
+        except HaraInputError as exc:
+            raise HaraInputError(f"{path}: {exc}") from exc
+        editor = LabelEditor(header.labels or Segments.single(start, end))
         autosaver = Autosaver(editor, path) if autosave_interval_s is None else Autosaver(
             editor, path, interval_s=autosave_interval_s)
-        session = cls(path, editor, autosaver, start, end)
+        session = cls(path, editor, autosaver, start, end, has_file_labels=has_person_labels(header.labels),
+                      header=header)
         try:
-            session.journal = pending_journal(path, recording.labels)
+            session.journal = pending_journal(path, header.labels)
         except HaraInputError as exc:
             session.journal_problem = str(exc)
-        return session, recording
+        return session, header
 
     @property
     def name(self) -> str:
@@ -145,6 +170,11 @@ def session_paths(path: str | Path) -> list[Path]:
     if not path.exists():
         raise HaraInputError(f"{path}: no such session file or folder.")
     return [path]
+
+
+def has_person_labels(labels: Segments | None) -> bool:
+    """Whether labels are a person's work: anything but none or one background segment."""
+    return labels is not None and not (len(labels) == 1 and labels.label_ids[0] == labels.vocabulary.background_id)
 
 
 #: Makes a session's pre-labels from its recording (a model's, or a predictions file's).

@@ -1,6 +1,9 @@
 """The labeling tool's window: scene view, overview bar, detail strip, label list, keys, playback, sessions.
 
-Every key of :data:`hara.labeltool.keys.KEYS` is a ``QAction`` that calls ``do_<action>``, so
+A session opens from its file's header (scene, labels, span): the overview, the detail strip,
+the labels and every edit work at once, while a :class:`~hara.labeltool.loader.FrameLoader`
+reads the frames (and pre-labels them with a model) in the background; the scene view says
+"loading frames" until they arrive. Every key of :data:`hara.labeltool.keys.KEYS` is a ``QAction`` that calls ``do_<action>``, so
 the help overlay, the tests (which trigger actions and press keys) and a user go through the
 same code. Edits go to the session's :class:`~hara.labeltool.model.LabelEditor`; a timer ticks
 its autosaver four times a second, so every edit is in the journal within about 1.25 s.
@@ -13,17 +16,19 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hara.errors import HaraInputError
 from hara.labeltool import JOURNAL_POLICIES, SCENE_VIEWS
 from hara.labeltool.keys import KEYS, help_rows
+from hara.labeltool.loader import FrameLoader, LoadedFrames
 from hara.labeltool.scene_geometry import frame_index, scene_frame
-from hara.labeltool.scene_view import SceneView2D, SceneView3D, make_scene_view
+from hara.labeltool.scene_view import SceneView2D, SceneView3D, make_scene_view, scene_view_kind
 from hara.labeltool.session import LabelSession, PreLabeler
 from hara.labeltool.timeline import DetailStrip, OverviewBar, format_time, swatch_icon
 from hara.recording import Recording
-from hara.recording_file import read_recording
+from hara.recording_file import RecordingHeader
 from hara.viz.colors import SKELETON_COLOR
 
 SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
@@ -31,6 +36,8 @@ SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 WIDTHS_S = (5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0)
 AUTOSAVE_TICK_MS = 250
 PLAYBACK_TICK_MS = 15
+#: How often the window looks whether the frames being read in the background have arrived.
+FRAMES_POLL_MS = 20
 
 
 class LabelWindow(QtWidgets.QMainWindow):
@@ -41,12 +48,19 @@ class LabelWindow(QtWidgets.QMainWindow):
     paths : sequence of Path
         The session files, in the order PageDown walks them.
     prelabeler : callable, optional
-        Makes a model's pre-labels for a session's recording when it is first opened; they become the
-        labels of a session without any (P takes them for one that has labels).
+        Makes a model's pre-labels for a session's recording when it is first opened (on the loading
+        thread, once the frames are read); they become the labels of a session without any and not
+        yet edited (P takes them for one that has labels).
     journal_policy : {"ask", "restore", "discard"}
         What to do with unsaved edits found on opening a session.
     view : {"auto", "3d", "2d"}
         The scene view (auto: 3D where OpenGL works).
+
+    Raises
+    ------
+    HaraInputError
+        For an unknown journal policy or view, the 3D view where OpenGL does not work, or a first
+        session whose header cannot be read (its frames are read later: :meth:`wait_for_frames`).
     start_s : float, optional
         The position to open the first session at.
     ask_on_close : bool
@@ -64,6 +78,7 @@ class LabelWindow(QtWidgets.QMainWindow):
                                  f"{', '.join(JOURNAL_POLICIES)}.")
         if view not in SCENE_VIEWS:
             raise HaraInputError(f"Unknown scene view {view!r}; the choices are {', '.join(SCENE_VIEWS)}.")
+        self.scene_kind = scene_view_kind(view)
         self.paths = [Path(p) for p in paths]
         self.prelabeler, self.journal_policy, self.view_choice = prelabeler, journal_policy, view
         self.ask_on_close, self.autosave_enabled = ask_on_close, autosave
@@ -77,6 +92,13 @@ class LabelWindow(QtWidgets.QMainWindow):
         self.key_actions: dict[str, QtGui.QAction] = {}
         self._play_clock = time.monotonic()
         self._vocabulary_shown: object = None
+        self._recording: Recording | None = None
+        self._header: RecordingHeader | None = None
+        self._loader: FrameLoader | None = None
+        self._frames_problem: BaseException | None = None
+        self._frames_timer = QtCore.QTimer(self)
+        self._frames_timer.setInterval(FRAMES_POLL_MS)
+        self._frames_timer.timeout.connect(self._poll_frames)
         self._build()
         self._build_actions()
         self._play_timer = QtCore.QTimer(self)
@@ -104,6 +126,10 @@ class LabelWindow(QtWidgets.QMainWindow):
         top = QtWidgets.QHBoxLayout()
         self.scene_holder = QtWidgets.QVBoxLayout()
         self.scene_view: SceneView3D | SceneView2D | None = None
+        self.scene_placeholder = QtWidgets.QLabel()
+        self.scene_placeholder.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
+        self.scene_placeholder.setStyleSheet("QLabel { color: #555; background: #f6f6f8; font-size: 15px; }")
+        self.scene_holder.addWidget(self.scene_placeholder)
         top.addLayout(self.scene_holder, stretch=1)
         side = QtWidgets.QVBoxLayout()
         side.addWidget(QtWidgets.QLabel("<b>Labels</b> (keys 0-9)"))
@@ -166,37 +192,120 @@ class LabelWindow(QtWidgets.QMainWindow):
         return self.sessions[self.paths[self.index]]
 
     def open_session(self, index: int, *, time_s: float | None = None) -> None:
-        """Show session ``index`` of :attr:`paths` (read again if it was opened before: its edits stay)."""
+        """Show session ``index`` of :attr:`paths` from its header; its frames follow (its edits stay when shown again).
+
+        Raises
+        ------
+        HaraInputError
+            When the session's header cannot be read (the frames' problems come with them).
+        """
         path = self.paths[index]
         session = self.sessions.get(path)
+        first_time = session is None
+        header: RecordingHeader | None
         if session is None:
-            session, recording = LabelSession.open(path)
-            restored = self._settle_journal(session)
-            if self.prelabeler is not None:
-                self.show_message(f"pre-labeling {path.name} with the model …")
-                QtWidgets.QApplication.processEvents()
-                prelabels = self.prelabeler(recording)
-                if restored or _has_labels(recording):  # a person's labels are never replaced unasked
-                    session.prelabels = prelabels
-                    self.show_message(f"{session.name} has labels: the model's are shown beneath them; "
-                                      "P takes the model's labels")
-                else:
-                    self.show_message(session.apply_prelabels(prelabels))
+            session, header = LabelSession.open_header(path)
+            self._settle_journal(session)
             self.sessions[path] = session  # kept from now on, with its edits, when another session is shown
         else:
-            recording = read_recording(path)
+            header = session.header
         self.index = index
-        self.recording: Recording = recording
-        if self.scene_view is not None:
-            self.scene_holder.removeWidget(self.scene_view)
-            self.scene_view.deleteLater()
-        self.scene_view = make_scene_view(recording, self.view_choice)
-        self.scene_holder.addWidget(self.scene_view)
+        self._header = header
+        self._recording = None
+        self._frames_problem = None
+        prelabeler = self.prelabeler if first_time else None
+        self._loader = FrameLoader(path, prelabeler)
+        self._frames_timer.start()
+        self._show_scene(None, "pre-labeling with the model once the frames are read …" if prelabeler else "")
         self.overview.set_span(session.start_s, session.end_s)
         self.detail.set_model(session.prelabels)
         self._vocabulary_shown = None
         self.labels_changed()
         self.seek(session.start_s if time_s is None else time_s)
+
+    def _show_scene(self, recording: Recording | None, note: str = "") -> None:
+        """Put the scene view of ``recording`` in place, or the placeholder saying the frames are loading."""
+        if self.scene_view is not None:
+            self.scene_holder.removeWidget(self.scene_view)
+            self.scene_view.deleteLater()
+            self.scene_view = None
+        if recording is None:
+            self.scene_placeholder.setText(f"loading frames of {self.session.name} …<br><small>{note}</small>")
+            self.scene_placeholder.show()
+            return
+        self.scene_placeholder.hide()
+        self.scene_view = make_scene_view(recording, self.scene_kind)
+        self.scene_holder.addWidget(self.scene_view)
+
+    @property
+    def frames_loaded(self) -> bool:
+        """Whether the current session's frames are here (or could not be read)."""
+        return self._loader is None
+
+    @property
+    def recording(self) -> Recording:
+        """The current session's frames, waiting for them if they are still being read.
+
+        Raises
+        ------
+        HaraInputError
+            When they cannot be read.
+        """
+        self._take_frames()
+        if self._recording is None:
+            raise self._frames_problem or HaraInputError(f"{self.session.path}: the frames could not be read.")
+        return self._recording
+
+    def wait_for_frames(self) -> None:
+        """Wait until the frames (and the model's pre-labels) are read and shown, for a screenshot or a script.
+
+        Raises
+        ------
+        HaraInputError
+            When the frames cannot be read or the model refuses the session (as opening did before
+            frames were read in the background).
+        """
+        self._take_frames()
+        if self._frames_problem is not None:
+            raise self._frames_problem
+
+    def _poll_frames(self) -> None:
+        if self._loader is None or self._loader.done():
+            self._take_frames()
+
+    def _take_frames(self) -> None:
+        """Take what the loader read (waiting for it), once: the scene view, the model's pre-labels."""
+        loader, self._loader = self._loader, None
+        if loader is None:
+            return
+        self._frames_timer.stop()
+        try:
+            loaded = loader.result()
+        except HaraInputError as exc:
+            self._frames_problem = exc
+            self.scene_placeholder.setText(f"the frames cannot be read:<br><small>{html.escape(str(exc))}</small>")
+            self.show_message(str(exc))
+            return
+        self._recording = loaded.recording
+        self._show_scene(loaded.recording)
+        self._take_prelabels(loaded)
+        self.labels_changed()
+        self.redraw()
+
+    def _take_prelabels(self, loaded: LoadedFrames) -> None:
+        session = self.session
+        if loaded.prelabel_problem is not None:
+            self._frames_problem = loaded.prelabel_problem
+            self.show_message(str(loaded.prelabel_problem))
+        if loaded.prelabels is None:
+            return
+        if session.has_file_labels or session.editor.edit_count:  # a person's labels are never replaced unasked
+            session.prelabels = loaded.prelabels
+            self.show_message(f"{session.name} has labels: the model's are shown beneath them; "
+                              "P takes the model's labels")
+        else:
+            self.show_message(session.apply_prelabels(loaded.prelabels))
+        self.detail.set_model(session.prelabels)
 
     def _settle_journal(self, session: LabelSession) -> bool:
         """Restore or discard unsaved edits found on opening; True when restored."""
@@ -241,7 +350,27 @@ class LabelWindow(QtWidgets.QMainWindow):
 
     @property
     def frame(self) -> int:
-        return frame_index(self.recording.times_s, self.position_s)
+        """The frame at the position (from the header's mean frame period until the frames are here)."""
+        if self._recording is not None:
+            return frame_index(self._recording.times_s, self.position_s)
+        header = self._header
+        if header is None or header.n_frames < 2:
+            return 0
+        index = np.floor((self.position_s - header.first_time_s) / self._frame_period_s + 1e-6)  # a frame's own time
+        return int(np.clip(index, 0, header.n_frames - 1))
+
+    @property
+    def _frame_period_s(self) -> float:
+        header = self._header
+        if header is None or header.n_frames < 2:
+            return 1.0 / 120.0
+        return (header.last_time_s - header.first_time_s) / (header.n_frames - 1)
+
+    @property
+    def _n_frames(self) -> int:
+        if self._recording is not None:
+            return len(self._recording)
+        return self._header.n_frames if self._header is not None else 0
 
     def redraw(self) -> None:
         """Draw everything that depends on the position."""
@@ -251,15 +380,15 @@ class LabelWindow(QtWidgets.QMainWindow):
         k = editor.segment_at(t)
         label_id = int(editor.label_ids[k])
         color = SKELETON_COLOR if label_id == editor.vocabulary.background_id else editor.vocabulary.color(label_id)
-        if self.scene_view is not None and len(self.recording):
-            self.scene_view.show_frame(scene_frame(self.recording, self.frame), color)
+        if self.scene_view is not None and self._recording is not None and len(self._recording):
+            self.scene_view.show_frame(scene_frame(self._recording, self.frame), color)
         confidence = editor.confidence[k]
         sure = "" if confidence != confidence else f" · confidence {confidence:.2f}"
         swatch = QtGui.QColor.fromRgbF(*editor.vocabulary.color(label_id)).name()
         state = "playing" if self.playing else "paused"
         self.info.setText(
             f"<b>{format_time(t)}</b> / {format_time(self.session.end_s)} · frame {self.frame + 1} of "
-            f"{len(self.recording)} · segment {k + 1} of {len(editor)}: "
+            f"{self._n_frames} · segment {k + 1} of {len(editor)}: "
             f"<span style='background:{swatch}'>&nbsp;&nbsp;&nbsp;</span> <b>{html.escape(editor.vocabulary.names[label_id])}"
             f"</b>{sure} · {state} {self.speed:g}x · detail {self.width_s:g} s")
 
@@ -346,7 +475,10 @@ class LabelWindow(QtWidgets.QMainWindow):
         self.seek(self.position_s + seconds)
 
     def do_frame(self, frames: int) -> None:
-        times = self.recording.times_s
+        if self._recording is None:  # frames still loading: a step of the mean frame period
+            self.seek(self.position_s + frames * self._frame_period_s)
+            return
+        times = self._recording.times_s
         if times.size:
             self.seek(float(times[min(max(self.frame + frames, 0), times.size - 1)]))
 
@@ -490,13 +622,8 @@ class LabelWindow(QtWidgets.QMainWindow):
                     session.discard_journal()
         self._play_timer.stop()
         self._autosave_timer.stop()
+        self._frames_timer.stop()
         event.accept()
-
-
-def _has_labels(recording: Recording) -> bool:
-    """Whether a session carries labels a person made: more than one background segment."""
-    labels = recording.labels
-    return labels is not None and not (len(labels) == 1 and labels.label_ids[0] == labels.vocabulary.background_id)
 
 
 def _help_html() -> str:
