@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import signal
 import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 from hara.models.base import Recognizer
@@ -42,4 +46,43 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
         return int(sock.getsockname()[1])
 
 
-__all__ = ["THESIS_SCENE", "free_port", "live_session", "quick_model"]
+def hara(*args: object) -> subprocess.Popen[bytes]:
+    """``hara ARGS...`` in a process of its own (stdout and stderr piped)."""
+    return subprocess.Popen([sys.executable, "-m", "hara", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+
+
+def finish(process: subprocess.Popen[bytes], timeout: float = 30.0) -> tuple[int, str, str]:
+    """Wait for the process (SIGTERM first when ``timeout`` <= 0; killed after the wait): exit status, stdout, stderr."""
+    if process.poll() is None and timeout <= 0:
+        process.send_signal(signal.SIGTERM)
+    try:
+        out, err = process.communicate(timeout=max(timeout, 10.0))
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return int(process.returncode), out.decode(), err.decode()
+
+
+def resident_mb(pid: int) -> float:
+    """A process's resident memory now, MB (VmRSS; NaN where /proc has none)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def wait_until(condition, timeout_s: float, every_s: float = 0.05) -> bool:  # noqa: ANN001
+    """Poll ``condition`` until it holds or ``timeout_s`` passed; whether it held."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(every_s)
+    return bool(condition())
+
+
+__all__ = ["THESIS_SCENE", "finish", "free_port", "hara", "live_session", "quick_model", "resident_mb", "wait_until"]

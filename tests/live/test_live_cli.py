@@ -7,57 +7,26 @@ Every process binds to 127.0.0.1 on ports picked free for the test, runs for a b
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
-import zmq
-from live_testing import THESIS_SCENE, free_port, live_session, quick_model
+from live_testing import finish, free_port, hara
 
 from hara.features import uniform_sample_times
 from hara.live.messages import SCHEMA_VERSION
 from hara.live.publish import Publisher, Subscriber
 from hara.models import load_model
 from hara.recognition import recognize, smoother_for_model
-from hara.recording import Recording
 from hara_testing import run_cli
 
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("live_cli")
-
-
-@pytest.fixture(scope="module")
-def session(folder: Path) -> tuple[Recording, Path]:
-    return live_session(folder, duration_s=30.0, seed=1)
-
-
-@pytest.fixture(scope="module")
-def model_file(folder: Path) -> Path:
-    return quick_model(folder)[1]
-
-
-def hara(*args: object) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "hara", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
-
-
-def finish(process: subprocess.Popen[bytes], timeout: float = 30.0) -> tuple[int, str, str]:
-    if process.poll() is None and timeout <= 0:
-        process.send_signal(signal.SIGTERM)
-    try:
-        out, err = process.communicate(timeout=max(timeout, 10.0))
-    except subprocess.TimeoutExpired:
-        process.kill()
-        out, err = process.communicate()
-    return int(process.returncode), out.decode(), err.decode()
 
 
 def collect(subscriber: Subscriber, process: subprocess.Popen[bytes], *, limit_s: float) -> list[tuple[str, dict]]:
@@ -120,83 +89,6 @@ def test_a_replay_as_fast_as_possible_publishes_what_predict_writes(session, mod
 
 def run_cli_subprocess(*args: object) -> tuple[int, str, str]:
     return finish(hara(*args), timeout=120.0)
-
-
-@pytest.mark.slow
-def test_a_subscriber_that_reads_nothing_for_5_s_does_not_hold_the_loop_up(session, model_file, folder):
-    _, path = session
-    address = f"tcp://127.0.0.1:{free_port()}"
-    slow = zmq.Context.instance().socket(zmq.SUB)
-    slow.setsockopt(zmq.RCVHWM, 1)
-    slow.setsockopt(zmq.RCVBUF, 4096)
-    slow.setsockopt(zmq.LINGER, 0)
-    slow.setsockopt(zmq.SUBSCRIBE, b"hara.")
-    slow.connect(address)
-    try:
-        process = hara("live", "--model", model_file, "--replay", path, "--speed", 1, "--duration", 7,
-                       "--publish", address, "--json", "--hwm", 2, "--wait-for-subscriber", 30, "--quiet",
-                       "--stats", folder / "slow-stats.json")
-        time.sleep(5.0 + 2.0)  # start-up, then 5 s and more of reading nothing
-        received = []
-        while slow.poll(1000, zmq.POLLIN):
-            received.append(slow.recv_multipart())
-    finally:
-        slow.close(0)
-    code, out, err = finish(process)
-    assert code == 0, err
-    stats = json.loads((folder / "slow-stats.json").read_text())
-    recognition = stats["recognition"]
-    # The loop kept its rate: every step of the 7 s was computed or (on a busy machine) skipped as stale.
-    assert recognition["published"] + recognition["skipped"] >= 60
-    assert recognition["published"] >= 35 and stats["uptime_s"] < 9.0
-    assert all(frames[1][:1] == b"{" for frames in received)  # --json
-    steps = [json.loads(frames[1])["step"] for frames in received if frames[0] == b"hara.recognition"]
-    # What reached it came in order; what ZeroMQ could not queue for it is lost to it alone (the
-    # publisher drops at its high-water mark: test_live_publish sends enough to see that).
-    assert steps and steps == sorted(steps) and len(steps) <= recognition["published"]
-
-
-@pytest.mark.slow
-def test_the_stand_in_motive_into_hara_live_and_a_source_that_stops(session, model_file, folder):
-    _, path = session
-    command, data, pupil = free_port(2), free_port(2), free_port()  # UDP ports; Pupil Capture never starts
-    address = f"tcp://127.0.0.1:{free_port()}"
-    server = hara("serve", "natnet", "--from", path, "--command-port", command, "--data-port", data, "--duration", 60)
-    statuses: list[dict[str, Any]] = []
-    arrivals: list[float] = []
-    try:
-        time.sleep(1.0)
-        with Subscriber(address) as subscriber:
-            live = hara("live", "--model", model_file, "--natnet", "127.0.0.1", "--command-port", command,
-                        "--data-port", data, "--pupil", f"127.0.0.1:{pupil}", "--scene", THESIS_SCENE,
-                        "--publish", address, "--anticipation-rate", 2, "--duration", 16, "--quiet",
-                        "--stats", folder / "natnet-stats.json")
-            deadline = time.monotonic() + 40.0
-            stopped_at = None
-            while time.monotonic() < deadline and live.poll() is None:
-                received = subscriber.receive(0.5)
-                if received is None:
-                    continue
-                topic, payload = received
-                if topic == "hara.recognition" and stopped_at is None:
-                    arrivals.append(time.monotonic())
-                elif topic == "hara.status":
-                    statuses.append(payload)
-                if stopped_at is None and len(arrivals) >= 2 and arrivals[-1] - arrivals[0] >= 5.0:
-                    server.send_signal(signal.SIGTERM)  # Motive goes away
-                    stopped_at = time.monotonic()
-    finally:
-        finish(server, timeout=0)
-    code, out, err = finish(live)
-    assert code == 0, err
-    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-    assert 6.0 <= rate <= 11.0  # about the set 10 Hz (a busy machine skips a few steps)
-    alive = [s["sources"]["mocap"]["alive"] for s in statuses]
-    assert alive[0] is True and alive[-1] is False  # the stop is reported
-    assert all(s["sources"]["gaze"]["alive"] is False for s in statuses)  # Pupil Capture never answered
-    assert any("mocap silent" in event for s in statuses for event in s["events"])
-    stats = json.loads((folder / "natnet-stats.json").read_text())
-    assert stats["source"] == "natnet 127.0.0.1" and stats["anticipation"]["published"] > 0
 
 
 def test_hara_listen_prints_one_message_a_line(capsys):

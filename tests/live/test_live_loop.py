@@ -168,6 +168,23 @@ def test_a_source_that_stops_is_reported_and_its_return_too(session, model):
     assert payload["schema"] == 1 and payload["sources"]["mocap"]["alive"] is True
 
 
+def test_an_anticipation_step_after_a_gap_in_motion_capture_with_no_frame_yet_is_skipped(session, model):
+    messages: list[Any] = []
+    loop = LiveLoop(model, session.scene, anticipator=Anticipator(model), anticipation_rate_hz=10.0,
+                    publish=messages.append, expects_gaze=False)
+    before = session.times_s < 2.0
+    loop.add_frames(session.times_s[before], session.object_poses[before], session.joint_poses[before])
+    loop.step()
+    # Motive away from 2 s to 5.04 s: the newest due step (5.0 s) has no frame at or before it.
+    after = (session.times_s >= 5.04) & (session.times_s < 5.06)
+    loop.add_frames(session.times_s[after], session.object_poses[after], session.joint_poses[after])
+    loop.step()
+    assert loop.anticipation.without_frame == 1 and loop.summary()["anticipation"]["without_frame"] == 1
+    recognized = of_topic(messages, RecognitionMessage)[-1]
+    assert recognized.session_time_s == pytest.approx(5.0) and not recognized.inputs.mocap  # said, not hidden
+    assert of_topic(messages, AnticipationMessage)[-1].session_time_s < 2.0
+
+
 def without_gaze_between(session: Recording, start_s: float, end_s: float) -> Recording:
     keep = (session.gaze.times_s < start_s) | (session.gaze.times_s >= end_s)
     g = session.gaze

@@ -97,11 +97,12 @@ def _peak_memory_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _write_stats(path: Path, loop: LiveLoop, final: StatusMessage, source: str) -> None:
+def _write_stats(path: Path, loop: LiveLoop, final: StatusMessage, source: str,
+                 recorded: dict[str, Any] | None) -> None:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     stats = {"source": source, "model": loop.model.name, **loop.summary(),
              "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": _peak_memory_mb(),
-             "final_status": final.payload()}
+             "final_status": final.payload(), "record": recorded}
     path.write_text(json.dumps(_without_nan(stats), indent=2, allow_nan=False) + "\n", encoding="utf-8")
 
 
@@ -164,6 +165,9 @@ def _without_nan(value: Any) -> Any:
               show_default=True, help="Seconds without gaze after which it counts as missing.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds [default: the end of a replay, or Ctrl-C].")
+@click.option("--record", "record_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="--natnet / --lsl: also record the streams into this new session file while predicting.")
+@click.option("--force", is_flag=True, help="Overwrite the --record file if it exists.")
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write counts, rates, skipped steps, latency percentiles, CPU and memory as JSON here at the end.")
 @click.option("--quiet", is_flag=True, help="No status line.")
@@ -172,7 +176,8 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
          command_port: int, data_port: int, local_ip: str, natnet_version: str, connect_timeout: float,
          min_confidence: float, address: str, use_json: bool, high_water_mark: int, wait_s: float, rate_hz: float,
          anticipation_rate_hz: float, horizon_s: float, smooth: str, gaze_wait_s: float, fallback_file: Path | None,
-         gaze_timeout_s: float, duration_s: float | None, stats_path: Path | None, quiet: bool) -> None:
+         gaze_timeout_s: float, duration_s: float | None, record_path: Path | None, force: bool,
+         stats_path: Path | None, quiet: bool) -> None:
     """Recognize (and anticipate) the activity on live streams and publish it on ZeroMQ.
 
     Frames come from Motive (--natnet, with Pupil Capture's gaze: --pupil), a session file
@@ -189,6 +194,8 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
     check_address(address)
     if stats_path is not None and not stats_path.parent.is_dir():
         raise HaraInputError(f"{stats_path}: the folder {stats_path.parent} does not exist.")
+    if record_path is not None:
+        _check_record_path(record_path, force=force, live_source=natnet_host is not None)
     recognizer, scorer, fallback = _load_models(model_files, fallback_file)
     show = None if quiet else _status_shower()
     options = {"smooth": smooth, "rate_hz": rate_hz, "anticipation_rate_hz": anticipation_rate_hz,
@@ -206,11 +213,12 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
         if wait_s > 0 and not publisher.wait_for_subscriber(wait_s):
             say(f"no subscriber within {wait_s:g} s; starting anyway")
         if natnet_host is not None:
-            loop, final = _run_natnet(natnet_host, recognizer, scorer, fallback, publisher, options, stop, show,
+            loop, final, recorded = _run_natnet(natnet_host, recognizer, scorer, fallback, publisher, options, stop, show,
                                       scene_file=scene_file, command_port=command_port, data_port=data_port,
                                       local_ip=local_ip, natnet_version=natnet_version,
                                       connect_timeout=connect_timeout, pupil_address=pupil_address,
-                                      min_confidence=min_confidence, duration_s=duration_s)
+                                      min_confidence=min_confidence, duration_s=duration_s,
+                                      record_path=record_path, force=force)
             source = f"natnet {natnet_host}"
         else:
             from hara.live.sources import replay
@@ -222,6 +230,7 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
                 final = replay(loop, recording, speed=speed, duration_s=duration_s, stop=stop, on_status=show)
             finally:
                 loop.close()
+            recorded = None
             source = f"replay {replay_path}" if replay_path is not None else f"simulate seed {seed}"
     if not quiet:
         click.echo("", err=True)
@@ -232,8 +241,20 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
                f"{loop.anticipation.published} anticipation and {loop.status_published} status messages in "
                f"{final.uptime_s:.1f} s; {recognition['skipped']} recognition steps skipped; latency p50 "
                f"{recognition['latency_ms']['p50']:.1f} ms, p99 {recognition['latency_ms']['p99']:.1f} ms")
+    if recorded is not None:
+        click.echo(f"recorded {recorded['frames']} frames and {recorded['gaze_samples']} gaze samples into {record_path}")
     if stats_path is not None:
-        _write_stats(stats_path, loop, final, source)
+        _write_stats(stats_path, loop, final, source, recorded)
+
+
+def _check_record_path(path: Path, *, force: bool, live_source: bool) -> None:
+    if not live_source:
+        raise HaraInputError("--record goes with --natnet or --lsl: a replayed or simulated session is a file already "
+                             "(hara simulate writes one).")
+    if path.exists() and not force:
+        raise HaraInputError(f"{path}: already exists; pass --force to overwrite it.")
+    if not path.parent.is_dir():
+        raise HaraInputError(f"{path}: the folder {path.parent} does not exist.")
 
 
 def _session(replay_path: Path | None, minutes: float, seed: int) -> Any:
@@ -253,11 +274,11 @@ def _session(replay_path: Path | None, minutes: float, seed: int) -> Any:
 def _run_natnet(host: str, recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer | None, publisher: Any,
                 options: dict[str, Any], stop: threading.Event, show: Any, *, scene_file: Path | None,
                 command_port: int, data_port: int, local_ip: str, natnet_version: str, connect_timeout: float,
-                pupil_address: str | None, min_confidence: float,
-                duration_s: float | None) -> tuple[LiveLoop, StatusMessage]:
+                pupil_address: str | None, min_confidence: float, duration_s: float | None,
+                record_path: Path | None, force: bool) -> tuple[LiveLoop, StatusMessage, dict[str, Any] | None]:
     from hara.capture.natnet.client import NatNetClient
     from hara.capture.sources import NatNetMocap, PupilGaze
-    from hara.live.sources import StampedClient, run_sources
+    from hara.live.sources import StampedClient
     from hara.scene import load_scene
 
     scene = load_scene(scene_file) if scene_file is not None else None
@@ -278,16 +299,40 @@ def _run_natnet(host: str, recognizer: Recognizer, scorer: Recognizer, fallback:
         mocap = NatNetMocap(stamped.as_client(), scene)
         loop = _make_loop(recognizer, scorer, fallback, scene, publish=publisher, expects_gaze=pupil is not None,
                           catch_up=False, clock=client.clock, start_time_unix=time.time(), **options)
-        try:
-            final = run_sources(loop, mocap, gaze, start_s=client.clock(), duration_s=duration_s, stop=stop,
-                                on_status=show, arrivals=lambda: stamped.arrivals)
-        finally:
-            loop.close()
-        return loop, final
+        metadata = {"natnet_server": f"{host}:{command_port}", "recorded_by": "hara live"}
+        if pupil_address is not None:
+            metadata["pupil_capture"] = pupil_address
+        final, recorded = _run_live_sources(loop, mocap, gaze, stop, show, clock=client.clock, duration_s=duration_s,
+                                            arrivals=lambda: stamped.arrivals, record_path=record_path, force=force,
+                                            source="natnet", metadata=metadata)
+        return loop, final, recorded
     finally:
         client.stop()
         if pupil is not None:
             pupil.stop()
+
+
+def _run_live_sources(loop: LiveLoop, mocap: Any, gaze: Any, stop: threading.Event, show: Any, *,
+                      clock: Callable[[], float], duration_s: float | None, arrivals: Any, record_path: Path | None,
+                      force: bool, source: str,
+                      metadata: dict[str, str]) -> tuple[StatusMessage, dict[str, Any] | None]:
+    """Poll the sources into the loop (recording them too with ``record_path``); the final status and what was recorded."""
+    from contextlib import nullcontext
+
+    from hara.live.sources import run_sources
+    from hara.recording_file import RecordingWriter
+
+    writer: Any = nullcontext() if record_path is None else RecordingWriter(
+        record_path, loop.buffer.scene, source=source, metadata=metadata, force=force, device_clocks=True)
+    try:
+        with writer:
+            final = run_sources(loop, mocap, gaze, start_s=clock(), duration_s=duration_s, stop=stop, on_status=show,
+                                arrivals=arrivals, record=None if record_path is None else writer)
+    finally:
+        loop.close()
+    if record_path is None:
+        return final, None
+    return final, {"path": str(record_path), "frames": writer.frames_written, "gaze_samples": writer.gaze_written}
 
 
 @app.command()

@@ -370,8 +370,13 @@ class LiveLoop:
     def _anticipate(self, j: int, skipped: int, *, final: bool) -> None:
         time_s = self.anticipation_time(j)
         completed, frame_arrival = self._completed_at(time_s, final=final)
-        job = _AnticipationJob(j, time_s, self._window(time_s, self.anticipation_reach_s, final=final), completed,
-                               frame_arrival, skipped)
+        window = self._window(time_s, self.anticipation_reach_s, final=final)
+        if frame_indices_at(window.times_s, [time_s])[0] < 0:
+            # No frame at or before the step (the first after a gap in motion capture): nothing to roll out from.
+            self.anticipation.skipped += 1
+            self.anticipation.without_frame += 1
+            return
+        job = _AnticipationJob(j, time_s, window, completed, frame_arrival, skipped)
         if self._worker is None:
             self._send(self._anticipation_message(job), self.anticipation, completed, frame_arrival)
         elif self._worker.submit(job) is not None:
@@ -462,7 +467,11 @@ class LiveLoop:
         silent = now - newest_arrival_s if math.isfinite(newest_arrival_s) else math.inf
         alive = bool(source_alive and silent <= self.silence_s)
         if self._alive.get(name, True) != alive:
-            self._events.append(f"{name} {'back' if alive else 'silent'}" + ("" if alive else f" for {silent:.1f} s"))
+            if alive:
+                self._events.append(f"{name} back")
+            else:
+                self._events.append(f"{name} silent for {silent:.1f} s" if math.isfinite(silent)
+                                    else f"{name} never arrived")
         self._alive[name] = alive
         rate = (received - self._received_at_status[name]) / elapsed
         self._received_at_status[name] = received
@@ -479,7 +488,7 @@ class LiveLoop:
     def summary(self) -> dict[str, object]:
         """Totals since the start (for ``--stats``): counts, skipped steps, latency percentiles over all messages."""
         def stream(counts: StreamCounts) -> dict[str, object]:
-            return {"published": counts.published, "skipped": counts.skipped,
+            return {"published": counts.published, "skipped": counts.skipped, "without_frame": counts.without_frame,
                     "latency_ms": counts.latency.percentiles(), "delay_ms": counts.delay.percentiles()}
 
         uptime = self.clock() - self._started_s

@@ -23,6 +23,9 @@ from hara.live.messages import ENCODINGS, Message, decode, encode
 DEFAULT_ADDRESS = "tcp://127.0.0.1:5556"
 #: Messages queued per subscriber before ZeroMQ drops newer ones for it (about 5 s at 20 messages/s).
 DEFAULT_HIGH_WATER_MARK = 100
+#: The kernel's send buffer per subscriber connection, bytes (ZMQ_SNDBUF): what a stalled subscriber
+#: can hold beyond the high-water mark (Linux doubles it; left to itself it grows to megabytes on loopback).
+DEFAULT_SEND_BUFFER_BYTES = 65536
 
 _TCP = re.compile(r"^tcp://(?P<host>[^:/\s]+|\*):(?P<port>\d+|\*)$")
 
@@ -57,6 +60,8 @@ class Publisher:
     encoding : {"msgpack", "json"}
     high_water_mark : int
         Messages queued per subscriber at most (ZMQ_SNDHWM).
+    send_buffer_bytes : int
+        The kernel's send buffer per subscriber (ZMQ_SNDBUF); 0: the system's default.
     context : zmq.Context, optional
 
     Raises
@@ -66,7 +71,8 @@ class Publisher:
     """
 
     def __init__(self, address: str = DEFAULT_ADDRESS, *, encoding: str = "msgpack",
-                 high_water_mark: int = DEFAULT_HIGH_WATER_MARK, context: zmq.Context | None = None) -> None:
+                 high_water_mark: int = DEFAULT_HIGH_WATER_MARK, send_buffer_bytes: int = DEFAULT_SEND_BUFFER_BYTES,
+                 context: zmq.Context | None = None) -> None:
         check_address(address)
         if encoding not in ENCODINGS:
             raise HaraInputError(f"Unknown message encoding {encoding!r}; the encodings are {', '.join(ENCODINGS)}.")
@@ -80,6 +86,8 @@ class Publisher:
         context = context or zmq.Context.instance()
         self._socket = context.socket(zmq.XPUB)
         self._socket.setsockopt(zmq.SNDHWM, high_water_mark)
+        if send_buffer_bytes > 0:
+            self._socket.setsockopt(zmq.SNDBUF, send_buffer_bytes)
         self._socket.setsockopt(zmq.LINGER, 0)
         try:
             self._socket.bind(address)
@@ -197,4 +205,4 @@ class Subscriber:
         self.close()
 
 
-__all__ = ["DEFAULT_ADDRESS", "DEFAULT_HIGH_WATER_MARK", "Publisher", "Subscriber", "check_address"]
+__all__ = ["DEFAULT_ADDRESS", "DEFAULT_HIGH_WATER_MARK", "DEFAULT_SEND_BUFFER_BYTES", "Publisher", "Subscriber", "check_address"]

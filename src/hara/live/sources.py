@@ -9,26 +9,31 @@ the frames after it. At ``speed`` > 0 it is paced against the clock (1: real tim
 :func:`run_sources` polls the recorder's sources (:class:`~hara.capture.recorder.MocapSource`,
 :class:`~hara.capture.recorder.GazeSource`) as the recorder does: session time is host time
 minus the start, gaze reaches the world through the headset's poses from the motion-capture
-stream (:class:`~hara.capture.recorder.HeadsetTrack`). Both publish the status about once a
-second and once at the end.
+stream (:class:`~hara.capture.recorder.HeadsetTrack`). Given a writer, it records while it
+predicts: the recorder (:class:`~hara.capture.recorder.Recorder`) reads the sources through
+:class:`Tap`, which hands it what the loop polled, so the file holds the frames the loop saw
+(those at session time 0 and after), with the devices' own clocks beside them. Both publish the
+status about once a second and once at the end.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hara.capture.natnet.client import NatNetClient, ReceivedFrame
-from hara.capture.recorder import GazeSource, HeadsetTrack, MocapSource
+from hara.capture.recorder import GazeSamples, GazeSource, HeadsetTrack, MocapFrames, MocapSource, Recorder
 from hara.live.loop import LiveLoop
 from hara.live.messages import StatusMessage
 from hara.recording import Recording
+from hara.recording_file import RecordingWriter
 
 FloatArray = NDArray[np.float64]
 
@@ -123,10 +128,78 @@ class StampedClient:
         return cast(NatNetClient, self)
 
 
+Batch = TypeVar("Batch", MocapFrames, GazeSamples)
+
+
+class Tap(Generic[Batch]):
+    """A live source (motion capture or gaze) whose polls are kept for a second reader.
+
+    The live loop polls the tap as it would the source; :meth:`take` (what :attr:`recorded`
+    polls) hands out, once, everything those polls returned since the last take, in order.
+    ``alive`` and ``counters`` are the source's.
+    """
+
+    def __init__(self, source: Any) -> None:
+        self.source = source
+        self._held: list[Batch] = []
+        self.recorded = _Taken(self)
+
+    @property
+    def alive(self) -> bool:
+        return bool(self.source.alive)
+
+    def counters(self) -> dict[str, int]:
+        return dict(self.source.counters())
+
+    def poll(self, *args: Any) -> Batch:
+        polled: Batch = self.source.poll(*args)
+        if len(polled):
+            self._held.append(polled)
+        return polled
+
+    def take(self) -> Batch | None:
+        """What the polls returned since the last take, as one batch; None when nothing."""
+        held, self._held = self._held, []
+        if len(held) <= 1:
+            return held[0] if held else None
+        joined: dict[str, Any] = {field.name: None if any(getattr(b, field.name) is None for b in held)
+                  else np.concatenate([getattr(b, field.name) for b in held]) for field in dataclasses.fields(held[0])}
+        return type(held[0])(**joined)
+
+
+class _Taken:
+    """The recorder's side of a :class:`Tap`: a source that polls what the loop polled."""
+
+    def __init__(self, tap: Tap[Any]) -> None:
+        self._tap = tap
+
+    @property
+    def alive(self) -> bool:
+        return self._tap.alive
+
+    def counters(self) -> dict[str, int]:
+        return self._tap.counters()
+
+    def poll(self, *_: Any) -> Any:
+        taken = self._tap.take()
+        return taken if taken is not None else _NOTHING
+
+
+class _Nothing:
+    """An empty poll (the recorder reads nothing more of it than its length)."""
+
+    def __len__(self) -> int:
+        return 0
+
+
+_NOTHING = _Nothing()
+
+
 def run_sources(loop: LiveLoop, mocap: MocapSource, gaze: GazeSource | None = None, *, start_s: float,
                 duration_s: float | None = None, stop: threading.Event | None = None,
                 on_status: OnStatus | None = None, status_every_s: float = STATUS_EVERY_S,
-                arrivals: Callable[[], FloatArray] | None = None) -> StatusMessage:
+                arrivals: Callable[[], FloatArray] | None = None,
+                record: RecordingWriter | None = None) -> StatusMessage:
     """Poll live sources into ``loop`` until ``duration_s`` (wall clock) has passed or ``stop`` is set; the final status.
 
     Parameters
@@ -140,8 +213,18 @@ def run_sources(loop: LiveLoop, mocap: MocapSource, gaze: GazeSource | None = No
     arrivals : callable, optional
         The arrival times (n,) of the frames of the last ``mocap.poll()`` (a :class:`StampedClient`'s);
         default: the time of the poll.
+    record : RecordingWriter, optional
+        Also record what the loop takes (a new file of the loop's scene), on the same session clock;
+        flushed at the end, closed by the caller.
     """
     clock = loop.clock
+    recorder = None
+    if record is not None:
+        mocap_tap: Tap[MocapFrames] = Tap(mocap)
+        gaze_tap: Tap[GazeSamples] | None = Tap(gaze) if gaze is not None else None
+        recorder = Recorder(record, mocap_tap.recorded, None if gaze_tap is None else gaze_tap.recorded, clock=clock)
+        recorder.start_s = start_s  # one session clock for the loop and the file
+        mocap, gaze = mocap_tap, gaze_tap
     track = HeadsetTrack()
     next_status = clock() + status_every_s
     gaze_polled = -math.inf
@@ -162,6 +245,8 @@ def run_sources(loop: LiveLoop, mocap: MocapSource, gaze: GazeSource | None = No
         if gaze is not None and (frames or now - gaze_polled >= GAZE_POLL_S):
             taken += _poll_gaze(loop, gaze, track, start_s)
             gaze_polled = now
+        if recorder is not None:
+            recorder.step()
         loop.step()
         if now >= next_status:
             message = loop.publish_status(**sources())
@@ -170,6 +255,9 @@ def run_sources(loop: LiveLoop, mocap: MocapSource, gaze: GazeSource | None = No
             next_status = now + status_every_s
         if not taken:
             time.sleep(POLL_S)
+    if recorder is not None:
+        recorder.step()
+        record.flush()  # type: ignore[union-attr]
     final = loop.publish_status(**sources())
     if on_status is not None:
         on_status(final)
@@ -183,7 +271,11 @@ def _poll_mocap(loop: LiveLoop, mocap: MocapSource, track: HeadsetTrack, start_s
     if taken:
         stamps = arrivals() if arrivals is not None else None
         arrival: FloatArray | float = stamps if stamps is not None and stamps.size == taken else loop.clock()
-        loop.add_frames(frames.host_times_s - start_s, frames.object_poses, frames.joint_poses, arrival_s=arrival)
+        after = frames.host_times_s >= start_s  # no backlog from before the start (the recorder takes none either)
+        if isinstance(arrival, np.ndarray):
+            arrival = arrival[after]
+        loop.add_frames(frames.host_times_s[after] - start_s, frames.object_poses[after], frames.joint_poses[after],
+                        arrival_s=arrival)
         if frames.headset_poses is not None:
             track.add(frames.host_times_s, frames.headset_poses)  # on the sources' clock, as the recorder keeps it
     return taken
@@ -192,8 +284,10 @@ def _poll_mocap(loop: LiveLoop, mocap: MocapSource, track: HeadsetTrack, start_s
 def _poll_gaze(loop: LiveLoop, gaze: GazeSource, track: HeadsetTrack, start_s: float) -> int:
     samples = gaze.poll(track)
     if len(samples):
-        loop.add_gaze(samples.host_times_s - start_s, samples.origins, samples.far_points, samples.confidence)
+        after = samples.host_times_s >= start_s
+        loop.add_gaze(samples.host_times_s[after] - start_s, samples.origins[after], samples.far_points[after],
+                      samples.confidence[after])
     return len(samples)
 
 
-__all__ = ["POLL_S", "STATUS_EVERY_S", "StampedClient", "replay", "run_sources"]
+__all__ = ["POLL_S", "STATUS_EVERY_S", "StampedClient", "Tap", "replay", "run_sources"]

@@ -49,6 +49,8 @@ class StreamCounts:
 
     published: int = 0
     skipped: int = 0
+    #: Of the skipped, steps with no frame at or before them (after a gap in motion capture).
+    without_frame: int = 0
     latency: LatencyLog = field(default_factory=LatencyLog)
     delay: LatencyLog = field(default_factory=LatencyLog)
     published_at_status: int = 0
