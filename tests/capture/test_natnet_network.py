@@ -25,6 +25,7 @@ from hara.capture.natnet import (
     Request,
     RequestModelDefinitions,
     Response,
+    RigidBodyArrays,
     ServerInfo,
     UnrecognizedRequest,
     decode,
@@ -189,6 +190,33 @@ def test_poses_round_trip_through_the_wire(rng: np.random.Generator, version: tu
     reference = slow_poses_from_frame(frame, scene, definitions)
     np.testing.assert_array_equal(got_objects, reference[0])
     np.testing.assert_array_equal(got_joints, reference[1])
+
+
+def test_a_batch_of_frames_of_mixed_layouts_reads_as_each_frame_alone() -> None:
+    scene, rng = default_scene(), np.random.default_rng(11)
+    definitions = model_definitions_for(scene)
+    frames = []
+    for number in range(1, 25):
+        objects, joints = rng.uniform(-2, 2, (9, 7)), rng.uniform(-2, 2, (13, 7))
+        objects[rng.random(9) < 0.2] = np.nan
+        frame = frame_from_poses(number, number / 120, objects, joints, scene, headset_pose=rng.uniform(-1, 1, 7))
+        bodies = frame.rigid_bodies
+        if number % 3 == 1:  # a body missing and the others in another order: another layout
+            keep = rng.permutation(len(bodies))[1:]
+            bodies = RigidBodyArrays(bodies.ids[keep], bodies.positions[keep], bodies.orientations[keep],
+                                     bodies.mean_errors[keep], bodies.tracking_valid[keep])
+        skeletons = () if number % 4 == 2 else frame.skeletons  # the skeleton not in every frame
+        frames.append(dataclasses.replace(frame, rigid_bodies=bodies, skeletons=skeletons))
+    mapping = SceneMapping.from_definitions(scene, definitions)
+    got_objects, got_joints, got_headset = mapping.poses_of_frames(frames, headset_id=scene.headset_id)
+    for row, frame in enumerate(frames):
+        expected_objects, expected_joints = slow_poses_from_frame(frame, scene, definitions)
+        np.testing.assert_array_equal(got_objects[row], expected_objects)
+        np.testing.assert_array_equal(got_joints[row], expected_joints)
+        np.testing.assert_array_equal(got_headset[row], body_poses(frame.rigid_bodies, [scene.headset_id])[0])
+    assert np.isnan(got_joints[1]).all() and np.isfinite(got_joints[0]).all()
+    assert np.isnan(mapping.poses_of_frames(frames[:2])[2]).all()  # no headset asked for
+    assert [part.shape for part in mapping.poses_of_frames([])] == [(0, 9, 7), (0, 13, 7), (0, 7)]
 
 
 def renamed(scene: Scene, offset: int) -> Scene:

@@ -42,3 +42,43 @@ def test_a_scene_made_from_model_definitions_has_every_body_and_the_skeleton():
 
     with pytest.raises(HaraInputError, match="hold no rigid body and no skeleton"):
         scene_from_definitions(ModelDefinitions(()))
+
+
+class SlowArrivalClock:
+    """The arrival clock a frame at a time: the reference the vectorized one must match."""
+
+    def __init__(self, *, window_s: float = 2.0, jump_s: float = 0.5) -> None:
+        self.window_s, self.jump_s = window_s, jump_s
+        self.arrivals: list[float] = []
+        self.delays: list[float] = []
+        self.last_device_s = -np.inf
+
+    def host_time(self, arrival: float, device: float) -> float:
+        delay = arrival - device
+        if device < self.last_device_s or (self.delays and abs(delay - min(self.delays)) > self.jump_s):
+            self.arrivals, self.delays = [], []
+        kept = [i for i, a in enumerate(self.arrivals) if a >= arrival - self.window_s]
+        self.arrivals = [self.arrivals[i] for i in kept] + [arrival]
+        self.delays = [self.delays[i] for i in kept] + [delay]
+        self.last_device_s = device
+        return device + min(self.delays)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_arrival_clock_matches_the_frame_at_a_time_reference(seed):
+    rng = np.random.default_rng(seed)
+    count = 3000
+    device = np.arange(count) / 120.0
+    device[1700:] -= 9.0  # Motive restarted: its clock starts again lower
+    delay = 0.001 + rng.exponential(0.002, count)
+    delay[400:460] += np.linspace(0.3, 0.0, 60)  # a stall handed on at once
+    delay[2500:] += 0.8  # the offset moves by more than jump_s: a jump forward
+    arrival = np.maximum.accumulate(20.0 + np.arange(count) / 120.0 + delay)  # one host clock: never backwards
+    device = arrival - delay if seed % 2 else device  # half the runs: the delays exactly as drawn
+    window = 0.05 if seed == 5 else 2.0  # a window shorter than a poll's batch
+    reference = SlowArrivalClock(window_s=window)
+    expected = np.array([reference.host_time(a, d) for a, d in zip(arrival, device, strict=True)])
+    clock = ArrivalClock(window_s=window)
+    cuts = np.unique(np.concatenate([[0, count], rng.integers(0, count, 300)]))
+    got = np.concatenate([clock.host_times(arrival[a:b], device[a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)

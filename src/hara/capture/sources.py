@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from hara.capture.natnet import ModelDefinitions
 from hara.capture.natnet.client import NatNetClient
-from hara.capture.natnet.scene_frames import HEADSET_NAME, SceneMapping, body_poses
+from hara.capture.natnet.scene_frames import HEADSET_NAME, SceneMapping
 from hara.capture.pupil.client import PupilClient
 from hara.capture.pupil.protocol import GazeDatum
 from hara.capture.pupil.world import IDENTITY_POSE, pupil_gaze_from_datums, world_gaze_rays
@@ -26,6 +26,9 @@ from hara.scene import Scene, SceneObject, Skeleton
 #: The box an unknown rigid body gets in a scene made from Motive's definitions, metres.
 UNKNOWN_BODY_SIZE_M = 0.05
 _GREY = (0.6, 0.6, 0.6, 1.0)
+#: Most frames :class:`ArrivalClock` takes at once (what bounds its arrays when a long backlog comes).
+_BATCH_FRAMES = 1024
+FloatArray = NDArray[np.float64]
 
 
 def _bone_joint(name: str, skeleton: str) -> str:
@@ -90,19 +93,46 @@ class ArrivalClock:
 
     def host_times(self, arrival_s: npt.ArrayLike, device_s: npt.ArrayLike) -> NDArray[np.float64]:
         """Host times (n,) of frames that arrived at ``arrival_s`` with device times ``device_s`` (n,), in order."""
-        arrivals = np.asarray(arrival_s, dtype=np.float64)
-        devices = np.asarray(device_s, dtype=np.float64)
+        arrivals = np.asarray(arrival_s, dtype=np.float64).reshape(-1)
+        devices = np.asarray(device_s, dtype=np.float64).reshape(arrivals.size)
         out = np.empty_like(arrivals)
-        for i, (arrival, device) in enumerate(zip(arrivals, devices, strict=True)):  # a few frames per poll
-            delay = arrival - device
-            if device < self._last_device_s or (self._delays.size and abs(delay - self._delays.min()) > self.jump_s):
-                self._arrivals, self._delays = np.zeros(0), np.zeros(0)  # the device clock jumped
-            keep = self._arrivals >= arrival - self.window_s
-            self._arrivals = np.append(self._arrivals[keep], arrival)
-            self._delays = np.append(self._delays[keep], delay)
-            self._last_device_s = device
-            out[i] = device + float(self._delays.min())
+        start = 0
+        while start < arrivals.size:  # once, unless the device clock jumps within the batch or it is long
+            part = slice(start, start + _BATCH_FRAMES)
+            start += self._host_times_until_jump(arrivals[part], devices[part], out[part])
         return out
+
+    def _host_times_until_jump(self, arrivals: FloatArray, devices: FloatArray, out: FloatArray) -> int:
+        """Fill ``out`` up to the first frame where the device clock jumps (after which the estimate starts
+        afresh); the number of frames filled."""
+        delays = arrivals - devices
+        history = self._arrivals.size
+        all_arrivals = np.concatenate([self._arrivals, arrivals])
+        all_delays = np.concatenate([self._delays, delays])
+        # Frame i's window runs from the first frame that arrived within window_s before it up to it: the least
+        # delay of the history's part (suffix minima) and of the batch's part (prefix minima).
+        first = np.searchsorted(all_arrivals, arrivals - self.window_s, side="left")
+        history_least = np.append(np.minimum.accumulate(self._delays[::-1])[::-1], np.inf)
+        least = np.minimum(history_least[np.minimum(first, history)], np.minimum.accumulate(delays))
+        late = np.flatnonzero(first > history)  # a batch longer than the window: its start lies in the batch
+        if late.size:
+            inside = (np.arange(arrivals.size) >= (first[late] - history)[:, None]) & (
+                np.arange(arrivals.size) <= late[:, None])
+            least[late] = np.where(inside, delays, np.inf).min(axis=1)
+        # The jump test of frame i compares with the window as frame i - 1 left it.
+        before = np.concatenate([[self._delays.min() if history else np.nan], least[:-1]])
+        previous_device = np.concatenate([[self._last_device_s], devices[:-1]])
+        jumped = (devices < previous_device) | (np.abs(delays - before) > self.jump_s)
+        jumps = np.flatnonzero(jumped)
+        if jumps.size and jumps[0] == 0:  # the clock jumped at the first frame: start afresh there
+            self._arrivals, self._delays, self._last_device_s = np.zeros(0), np.zeros(0), -np.inf
+            return self._host_times_until_jump(arrivals, devices, out)
+        filled = int(jumps[0]) if jumps.size else arrivals.size
+        out[:filled] = devices[:filled] + least[:filled]
+        keep = slice(int(first[filled - 1]), history + filled)
+        self._arrivals, self._delays = all_arrivals[keep], all_delays[keep]
+        self._last_device_s = float(devices[filled - 1])
+        return filled
 
 
 class NatNetMocap:
@@ -131,24 +161,18 @@ class NatNetMocap:
         if self.client.definitions_received != self._definitions_seen:
             self._definitions_seen = self.client.definitions_received
             self._mapping = SceneMapping.from_definitions(self.scene, self.client.definitions)
-        n, objects, joints = len(received), len(self.scene.objects), len(self.scene.skeleton.joints)
-        object_poses = np.empty((n, objects, 7))
-        joint_poses = np.empty((n, joints, 7))
+        frames = [r.frame for r in received]
         headset = self.scene.headset_id
-        headset_poses = np.full((n, 7), np.nan) if headset is not None else None
-        for row, item in enumerate(received):  # a frame at a time: they arrive a few at a time
-            object_poses[row], joint_poses[row] = self._mapping.poses(item.frame)
-            if headset_poses is not None:
-                headset_poses[row] = body_poses(item.frame.rigid_bodies, np.array([headset]))[0]
-        device_times = np.array([r.frame.timestamp_s for r in received], dtype=np.float64)
+        object_poses, joint_poses, headset_poses = self._mapping.poses_of_frames(frames, headset_id=headset)
+        device_times = np.array([frame.timestamp_s for frame in frames], dtype=np.float64)
         arrivals = np.array([r.host_time_s for r in received], dtype=np.float64)
         return MocapFrames(
             host_times_s=self.clock.host_times(arrivals, device_times),
-            frame_numbers=np.array([r.frame.frame_number for r in received], dtype=np.int64),
+            frame_numbers=np.array([frame.frame_number for frame in frames], dtype=np.int64),
             device_times_s=device_times,
             object_poses=object_poses,
             joint_poses=joint_poses,
-            headset_poses=headset_poses,
+            headset_poses=headset_poses if headset is not None else None,
         )
 
     def counters(self) -> dict[str, int]:

@@ -30,7 +30,7 @@ versions write them).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -295,17 +295,62 @@ class SceneMapping:
 
     def poses(self, frame: FrameOfData) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Object poses (N, 7) and joint poses (J, 7) of one frame, float64; NaN where untracked or absent."""
-        objects = body_poses(frame.rigid_bodies, self.object_ids)
-        joints = body_poses(frame.rigid_bodies, self.joint_body_ids)
-        skeleton = next((s for s in frame.skeletons if s.id == self.skeleton_id), None)
-        if skeleton is not None:
-            bones = skeleton.bones
-            low_ids = RigidBodyArrays(
-                bones.ids & _BONE_ID_MASK, bones.positions, bones.orientations, bones.mean_errors, bones.tracking_valid
-            )
-            from_bones = body_poses(low_ids, self.joint_bone_ids)
-            joints = np.where((self.joint_bone_ids >= 0)[:, None], from_bones, joints)
-        return objects, joints
+        objects, joints, _ = self.poses_of_frames([frame])
+        return objects[0], joints[0]
+
+    def poses_of_frames(
+        self, frames: Sequence[FrameOfData], *, headset_id: int | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Object poses (n, N, 7), joint poses (n, J, 7) and headset poses (n, 7) of ``frames``, float64.
+
+        NaN where untracked or absent (the headset's everywhere when ``headset_id`` is None).
+        Frames that carry the same rigid bodies in the same order (Motive sends every frame
+        alike until its models change) are read together, as arrays.
+        """
+        objects = self.object_ids.size
+        wanted = np.concatenate([self.object_ids, self.joint_body_ids, [-1 if headset_id is None else headset_id]])
+        from_bodies = _poses_by_layout([frame.rigid_bodies for frame in frames], wanted, mask=None)
+        joints = from_bodies[:, objects:-1]
+        bone_joints = np.flatnonzero(self.joint_bone_ids >= 0)
+        if bone_joints.size:
+            skeletons = [next((s.bones for s in frame.skeletons if s.id == self.skeleton_id), None) for frame in frames]
+            present = np.flatnonzero([bones is not None for bones in skeletons])
+            joints[:, bone_joints] = np.nan  # a frame without the skeleton has none of its joints
+            if present.size:
+                found = _poses_by_layout([skeletons[i] for i in present], self.joint_bone_ids[bone_joints],
+                                         mask=_BONE_ID_MASK)
+                joints[np.ix_(present, bone_joints)] = found
+        return from_bodies[:, :objects], joints, from_bodies[:, -1]
+
+
+def _poses_by_layout(
+    parts: Sequence[RigidBodyArrays | None], wanted: NDArray[np.int64], *, mask: int | None
+) -> NDArray[np.float64]:
+    """Poses (n, K, 7) of the bodies with the ``wanted`` ids (K,) in each of ``parts``; NaN where absent or untracked.
+
+    ``mask`` keeps only those bits of the ids (a skeleton's bone ids carry the skeleton's id high).
+    """
+    out = np.full((len(parts), wanted.size, 7), np.nan)
+    groups: dict[bytes, list[int]] = {}
+    for row, bodies in enumerate(parts):
+        if bodies is not None and len(bodies):
+            groups.setdefault(bodies.ids.tobytes(), []).append(row)
+    for rows in groups.values():
+        first = parts[rows[0]]
+        assert first is not None
+        ids = first.ids if mask is None else first.ids & mask
+        at, found = _rows(ids, wanted)
+        if not found.any():
+            continue
+        columns, sources = np.flatnonzero(found), at[found]
+        members = [parts[row] for row in rows]
+        positions = np.stack([b.positions for b in members if b is not None])[:, sources]
+        orientations = np.stack([b.orientations for b in members if b is not None])[:, sources]
+        valid = np.stack([b.tracking_valid for b in members if b is not None])[:, sources]
+        block = np.concatenate([positions, orientations], axis=2).astype(np.float64)
+        block[~valid] = np.nan
+        out[np.ix_(np.asarray(rows, dtype=np.intp), columns)] = block
+    return out
 
 
 def poses_from_frame(
