@@ -117,6 +117,10 @@ class PupilClient:
         The stream counts as stopped after this long without a datum.
     retry_interval_s : float
         Time between connection attempts while Pupil Capture does not answer.
+    gather_s : float
+        When gaze arrives, wait this long for more before taking it (0: take each datum as it
+        comes). A recorder that polls every 50 ms loses nothing by 20 ms here and wakes a tenth
+        as often; the datums' host times come from Pupil's timestamps, not from their arrival.
     """
 
     def __init__(
@@ -134,6 +138,7 @@ class PupilClient:
         resync_interval_s: float = 10.0,
         stale_after_s: float = 1.0,
         retry_interval_s: float = 0.5,
+        gather_s: float = 0.0,
     ) -> None:
         if not 0 < port < 65536:
             raise HaraInputError(f"The Pupil Remote port must lie in 1..65535. Got {port} instead.")
@@ -146,6 +151,9 @@ class PupilClient:
                                  f"{round_trips} instead.")
         if min(request_timeout_s, resync_interval_s, stale_after_s, retry_interval_s) <= 0:
             raise HaraInputError("The client's timeouts and intervals must be positive seconds.")
+        if not 0.0 <= gather_s < stale_after_s:
+            raise HaraInputError(f"The client's gather_s must lie in 0 s up to stale_after_s ({stale_after_s:g} s). "
+                                 f"Got {gather_s!r} instead.")
         self.host, self.port, self.clock = host, port, clock
         self.min_confidence = float(min_confidence)
         self.topics = tuple(topics)
@@ -153,6 +161,7 @@ class PupilClient:
         self.request_timeout_s, self.round_trips = float(request_timeout_s), int(round_trips)
         self.resync_interval_s, self.stale_after_s = float(resync_interval_s), float(stale_after_s)
         self.retry_interval_s = float(retry_interval_s)
+        self.gather_s = float(gather_s)
         self.last_error: BaseException | None = None
         self._queue: deque[GazeDatum] = deque(maxlen=int(queue_size))
         self._lock = threading.Lock()
@@ -355,6 +364,8 @@ class PupilClient:
         assert self._sub is not None
         if not self._sub.poll(int(_POLL_S * 1000), zmq.POLLIN):
             return
+        if self.gather_s:
+            self._stop.wait(self.gather_s)
         for _ in range(_BATCH):
             try:
                 frames = self._sub.recv_multipart(flags=zmq.NOBLOCK)
@@ -364,8 +375,9 @@ class PupilClient:
 
     def _handle(self, context: zmq.Context[zmq.Socket[bytes]], frames: list[bytes]) -> None:
         counts = self._counts
+        offset = self.offset
         try:
-            datum = decode_message(frames)
+            datum = decode_message(frames, host_offset_s=None if offset is None else offset.offset_s)
         except PupilDecodeError as error:
             counts["bad_messages"] += 1
             self._bad_pending += 1
@@ -384,8 +396,9 @@ class PupilClient:
         if datum.confidence < self.min_confidence:
             counts["below_confidence"] += 1
             return
-        assert self.offset is not None
-        datum = dataclasses.replace(datum, host_time_s=datum.timestamp_s + self.offset.offset_s)
+        if self.offset is not offset:  # measured again just now: the datum takes the new offset
+            assert self.offset is not None
+            datum = dataclasses.replace(datum, host_time_s=datum.timestamp_s + self.offset.offset_s)
         with self._lock:
             if len(self._queue) == self._queue.maxlen:
                 counts["dropped"] += 1

@@ -22,6 +22,7 @@ both are read, and strings are written. A pupil datum in ``base_data`` is a map 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -180,13 +181,15 @@ def decode_payload(payload: bytes) -> Any:
         raise PupilDecodeError(f"A Pupil message's payload is not msgpack: {type(error).__name__}: {error}") from error
 
 
-def decode_message(frames: Sequence[bytes]) -> GazeDatum | None:
+def decode_message(frames: Sequence[bytes], *, host_offset_s: float | None = None) -> GazeDatum | None:
     """Decode one multipart message of Pupil's IPC backbone.
 
     Parameters
     ----------
     frames : sequence of bytes
         [topic, msgpack payload, optional raw-data frames...].
+    host_offset_s : float, optional
+        When given, the datum's ``host_time_s`` is its timestamp plus this (Pupil's clock to the host's).
 
     Returns
     -------
@@ -213,7 +216,77 @@ def decode_message(frames: Sequence[bytes]) -> GazeDatum | None:
     payload = decode_payload(bytes(frames[1]))
     if not isinstance(payload, Mapping):
         raise PupilDecodeError(f"The payload of {topic!r} must be a msgpack map. Got {type(payload).__name__} instead.")
-    return _gaze_datum(topic, payload)
+    datum = _well_formed_gaze_datum(topic, payload, host_offset_s)
+    if datum is not None:
+        return datum
+    datum = _gaze_datum(topic, payload)  # says what is wrong, or reads what the fast way does not (ints, int keys)
+    if host_offset_s is None:
+        return datum
+    return dataclasses.replace(datum, host_time_s=datum.timestamp_s + host_offset_s)
+
+
+def _finite_floats(value: Any, size: int) -> bool:
+    """Whether ``value`` is a list of ``size`` finite floats, as msgpack hands out what Pupil Capture writes."""
+    if type(value) is not list or len(value) != size:
+        return False
+    for item in value:
+        if type(item) is not float or item - item != 0.0:  # NaN and infinities give NaN
+            return False
+    return True
+
+
+def _finite_vector3(value: Any) -> Vector3 | None:
+    """``value`` as a vector when it is a list of 3 finite floats; None otherwise."""
+    return (value[0], value[1], value[2]) if _finite_floats(value, 3) else None
+
+
+def _well_formed_gaze_datum(topic: str, payload: Mapping[Any, Any], host_offset_s: float | None) -> GazeDatum | None:
+    """The datum of a payload exactly as Pupil Capture writes it (floats, string eye keys), read the quick way;
+    None for anything else, which :func:`_gaze_datum` then reads or refuses with the reason.
+
+    A live stream is 200 datums a second: this checks the same things with a few type tests
+    instead of a call per field.
+    """
+    get = payload.get
+    timestamp, confidence = get("timestamp"), get("confidence")
+    if (get("topic") != topic or type(timestamp) is not float or type(confidence) is not float
+            or timestamp - timestamp != 0.0 or not 0.0 <= confidence <= 1.0):
+        return None
+    norm_pos: Any = get("norm_pos")
+    point = _finite_vector3(get("gaze_point_3d"))
+    if point is None or not _finite_floats(norm_pos, 2):
+        return None
+    centers: list[Vector3 | None] = [None, None]
+    normals: list[Vector3 | None] = [None, None]
+    if topic == BINOCULAR_TOPIC:
+        center_map, normal_map = get("eye_centers_3d"), get("gaze_normals_3d")
+        if type(center_map) is not dict or type(normal_map) is not dict:
+            return None
+        for eye, key in ((0, "0"), (1, "1")):
+            centers[eye], normals[eye] = _finite_vector3(center_map.get(key)), _finite_vector3(normal_map.get(key))
+            if centers[eye] is None or normals[eye] is None:
+                return None
+    else:
+        eye = 0 if topic == EYE0_TOPIC else 1
+        centers[eye], normals[eye] = _finite_vector3(get("eye_center_3d")), _finite_vector3(get("gaze_normal_3d"))
+        if centers[eye] is None or normals[eye] is None:
+            return None
+    base = get("base_data")
+    bases: list[BaseDatum] = []
+    if base is not None:
+        if type(base) is not list:
+            return None
+        for entry in base:
+            if type(entry) is not dict:
+                return None
+            eye_id, stamp, share = entry.get("id"), entry.get("timestamp"), entry.get("confidence")
+            if (type(eye_id) is not int or eye_id not in (0, 1) or type(stamp) is not float or stamp - stamp != 0.0
+                    or type(share) is not float or share - share != 0.0):
+                return None
+            bases.append(BaseDatum(eye_id, stamp, share))
+    return GazeDatum(topic, timestamp, confidence, (norm_pos[0], norm_pos[1]), point,
+                     (centers[0], centers[1]), (normals[0], normals[1]), tuple(bases),
+                     None if host_offset_s is None else timestamp + host_offset_s)
 
 
 def _gaze_datum(topic: str, payload: Mapping[Any, Any]) -> GazeDatum:
