@@ -32,8 +32,9 @@ from hara.timing import poses_at_times
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: How long the recorder sleeps between polls when nothing arrived, seconds (a recording needs no low latency).
-POLL_S = 0.01
+#: Seconds between the recorder's polls of its sources (a recording needs no low latency: what arrives
+#: between polls is taken at once, as arrays, and each poll's cost is paid 20 times a second, not per frame).
+POLL_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -209,11 +210,15 @@ class Recorder:
     gaze : GazeSource, optional
     clock : callable
         The host clock the sources stamp arrivals with (seconds, monotonic).
+    poll_interval_s : float
+        Seconds between polls in :meth:`run` (default :data:`POLL_S`); the writer's flush is
+        checked at every poll, so a crash loses at most its ``flush_interval_s`` plus this.
     """
 
     def __init__(self, writer: RecordingWriter, mocap: MocapSource, gaze: GazeSource | None = None, *,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, poll_interval_s: float = POLL_S) -> None:
         self.writer = writer
+        self.poll_interval_s = poll_interval_s
         self.mocap = mocap
         self.gaze = gaze
         self.clock = clock
@@ -297,15 +302,25 @@ class Recorder:
         The writer is flushed but not closed (the caller closes it, with labels or without).
         """
         next_status = self.clock() + status_every_s
+        next_poll = self.clock()
+        end_s = np.inf if duration_s is None else self.start_s + duration_s
         while True:
             now = self.clock()
-            if (duration_s is not None and now - self.start_s >= duration_s) or (stop is not None and stop.is_set()):
+            if now >= end_s or (stop is not None and stop.is_set()):
                 break
-            if not self.step():
-                time.sleep(POLL_S)
+            self.step()
             if on_status is not None and now >= next_status:
                 on_status(self.update_status())
                 next_status = now + status_every_s
+            # A fixed cadence, not a poll right after one that found data: between polls the sources' threads
+            # gather what arrives, and this thread sleeps (woken early by ``stop``).
+            next_poll = max(next_poll + self.poll_interval_s, self.clock())
+            wait = min(next_poll, end_s) - self.clock()
+            if wait > 0:
+                if stop is not None:
+                    stop.wait(wait)
+                else:
+                    time.sleep(wait)
         self.step()
         self.writer.flush()
         return self.update_status()

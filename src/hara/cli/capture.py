@@ -29,6 +29,10 @@ def stop_on_signals() -> Iterator[threading.Event]:
             signal.signal(sig, handler)
 
 
+#: How long `hara record`'s receiving threads gather packets before reading them, seconds (below its poll interval).
+RECEIVE_GATHER_S = 0.02
+
+
 def say(text: str) -> None:
     click.echo(f"hara: {text}", err=True)
 
@@ -453,9 +457,11 @@ def _record_natnet(natnet_host: str, scene: Any, *, command_port: int, data_port
     from hara.capture.natnet.client import NatNetClient
     from hara.capture.sources import NatNetMocap, PupilGaze
 
+    # The recorder polls every POLL_S: the receiving threads may gather what arrives for part of that.
     client = NatNetClient(natnet_host, command_port=command_port, data_port=data_port, local_ip=local_ip,
-                          multicast_group=multicast_group, version=parse_version(natnet_version), on_event=say)
-    pupil = pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence)
+                          multicast_group=multicast_group, version=parse_version(natnet_version), on_event=say,
+                          gather_s=RECEIVE_GATHER_S)
+    pupil = pupil_client(pupil_address, clock=client.clock, min_confidence=min_confidence, gather_s=RECEIVE_GATHER_S)
     client.start()
     try:
         scene = natnet_scene(client, scene, host=natnet_host, command_port=command_port, local_ip=local_ip,
@@ -509,12 +515,14 @@ def _record_lsl(names: tuple[str, ...], scene: Any, *, pupil_address: str | None
 
 def _run_recorder(out_path: Path, scene: Any, source: str, metadata: dict[str, str], mocap: Any, gaze: Any, *,
                   clock: Callable[[], float], duration_s: float | None, force: bool) -> None:
-    from hara.capture.recorder import Recorder
+    from hara.capture.recorder import POLL_S, Recorder
     from hara.recording_file import RecordingWriter
 
     show = status_printer()
-    with RecordingWriter(out_path, scene, source=source, metadata=metadata, force=force, device_clocks=True) as writer, \
-            stop_on_signals() as stop:
+    # Flushed a poll earlier than every second, so that a crash loses at most a second (what was flushed
+    # last, plus what arrived since the last poll).
+    with RecordingWriter(out_path, scene, source=source, metadata=metadata, force=force, device_clocks=True,
+                         flush_interval_s=1.0 - POLL_S) as writer, stop_on_signals() as stop:
         recorder = Recorder(writer, mocap, gaze, clock=clock)
         status = recorder.run(duration_s=duration_s, stop=stop, on_status=lambda s: show(s.line()))
     click.echo("", err=True)
@@ -523,7 +531,15 @@ def _run_recorder(out_path: Path, scene: Any, source: str, metadata: dict[str, s
                f"{status.mocap.get('dropped', 0)} dropped, {status.mocap.get('reconnects', 0)} reconnects")
 
 
-def pupil_client(address: str | None, *, clock: Callable[[], float], min_confidence: float) -> Any:
+def pupil_client(address: str | None, *, clock: Callable[[], float], min_confidence: float,
+                 gather_s: float = 0.0) -> Any:
+    """A Pupil client of ``HOST[:PORT]`` (None without an address); ``gather_s`` as :class:`PupilClient` takes it.
+
+    Raises
+    ------
+    HaraInputError
+        For an address that is not HOST or HOST:PORT with a port 1-65535.
+    """
     if address is None:
         return None
     from hara.capture.pupil.client import PupilClient
@@ -539,4 +555,4 @@ def pupil_client(address: str | None, *, clock: Callable[[], float], min_confide
     def event(happened: Any) -> None:
         say(f"Pupil Capture: {happened.message}")
 
-    return PupilClient(host, port, clock=clock, min_confidence=min_confidence, on_event=event)
+    return PupilClient(host, port, clock=clock, min_confidence=min_confidence, on_event=event, gather_s=gather_s)

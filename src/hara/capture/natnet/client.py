@@ -99,6 +99,11 @@ class NatNetClient:
         Seconds without a frame, after frames had come, before the client reconnects.
     app_name : str
         The name the client gives the server.
+    gather_s : float
+        When a packet arrives, wait this long for more before reading them (0: read each as it
+        comes). A recorder that polls every 50 ms loses nothing by 20 ms here and wakes a fraction
+        as often; arrival stamps then lag by up to this much (the recorder's host times come from
+        Motive's timestamps and the least delay seen, which a batch's newest packet keeps small).
 
     Attributes
     ----------
@@ -139,6 +144,7 @@ class NatNetClient:
         keep_alive_s: float = 1.0,
         reconnect_after_s: float = 2.0,
         app_name: str = "hara",
+        gather_s: float = 0.0,
     ) -> None:
         requested = as_natnet_version(version)
         if queue_size < 1:
@@ -146,6 +152,9 @@ class NatNetClient:
         for name, value in (("keep_alive_s", keep_alive_s), ("reconnect_after_s", reconnect_after_s)):
             if not value > 0:
                 raise HaraInputError(f"The NatNet client's {name} must be a positive number of seconds. Got {value!r}.")
+        if not 0.0 <= gather_s < reconnect_after_s:
+            raise HaraInputError(f"The NatNet client's gather_s must lie in 0 s up to reconnect_after_s "
+                                 f"({reconnect_after_s:g} s). Got {gather_s!r} instead.")
         if multicast_group is not None:
             try:
                 is_group = ipaddress.IPv4Address(multicast_group).is_multicast
@@ -166,6 +175,7 @@ class NatNetClient:
         self.keep_alive_s = keep_alive_s
         self.reconnect_after_s = reconnect_after_s
         self.app_name = app_name
+        self.gather_s = gather_s
         self.server_info: ServerInfo | None = None
         self.definitions: ModelDefinitions | None = None
         self.definitions_received = 0
@@ -323,6 +333,9 @@ class NatNetClient:
         while not self._stop.is_set():
             try:
                 readable, _, _ = select.select(sockets, [], [], _POLL_S)
+                if readable and self.gather_s:
+                    self._stop.wait(self.gather_s)
+                    readable, _, _ = select.select(sockets, [], [], 0.0)
                 for sock in readable:
                     self._drain(sock)
                 self._tick(time.monotonic())
