@@ -144,6 +144,11 @@ def test_bad_input_gets_one_line_and_exit_status_2(capsys, session, model_file, 
     assert str(folder / "missing.h5") in bad_input(capsys, "live", *model, "--replay", folder / "missing.h5")
     assert str(path) in bad_input(capsys, "live", "--model", path, "--replay", path)  # a session is no model
     assert "the folder" in bad_input(capsys, "live", *model, "--replay", path, "--stats", folder / "no" / "s.json")
+    assert "--record goes with --natnet or --lsl" in bad_input(capsys, "live", *model, "--replay", path, "--record",
+                                                               folder / "out.h5")
+    natnet = ("--natnet", "127.0.0.1", "--command-port", free_port(2), "--connect-timeout", 0.3)
+    assert f"{path}: already exists; pass --force" in bad_input(capsys, "live", *model, *natnet, "--record", path)
+    assert "the folder" in bad_input(capsys, "live", *model, *natnet, "--record", folder / "no" / "out.h5")
     from hara.recording_file import write_recording
 
     write_recording(folder / "one.h5", recording.window(0.0, 0.005))
@@ -170,3 +175,44 @@ def test_a_short_replay_in_process_writes_strict_stats(capsys, session, model_fi
     stats = json.loads(stats_path.read_text(), parse_constant=lambda name: pytest.fail(f"JSON constant {name}"))
     assert stats["anticipation"] is None and stats["recognition"]["published"] > 0
     assert stats["source"] == f"replay {path}" and stats["final_status"]["schema"] == SCHEMA_VERSION
+
+
+@pytest.mark.slow
+def test_the_fallback_model_recognizes_while_gaze_is_missing_and_hands_back_when_it_returns(session, model_file,
+                                                                                            live_files, folder):
+    import dataclasses
+
+    from hara.data import build_split
+    from hara.models import create
+    from hara.recording import GazeStream
+    from hara.recording_file import write_recording
+
+    recording, _ = session
+    fallback = create("svm_nogaze").fit(build_split(live_files / "data").train)  # the data quick_model trained on
+    fallback.save(folder / "nogaze.hara-model")
+    g = recording.gaze
+    keep = (g.times_s < 10.0) | (g.times_s >= 20.0)  # Pupil gone from 10 s to 20 s
+    gappy = dataclasses.replace(recording, gaze=GazeStream(g.times_s[keep], g.origins[keep], g.far_points[keep],
+                                                           g.confidence[keep]))
+    write_recording(folder / "gappy.h5", gappy)
+    address = f"tcp://127.0.0.1:{free_port()}"
+    with Subscriber(address, receive_high_water_mark=100_000) as subscriber:
+        process = hara("live", "--model", model_file, "--fallback-model", folder / "nogaze.hara-model",
+                       "--gaze-timeout", 1.0, "--replay", folder / "gappy.h5", "--speed", 0, "--publish", address,
+                       "--wait-for-subscriber", 30, "--hwm", 100_000, "--anticipation-rate", 0, "--quiet")
+        messages = collect(subscriber, process, limit_s=120.0)
+    code, out, err = finish(process)
+    assert code == 0, err
+    recognized = {round(p["session_time_s"], 3): p for topic, p in messages if topic == "hara.recognition"}
+    assert len(recognized) == 300
+    models = [recognized[t]["model"] for t in sorted(recognized)]
+    fallback_times = [t for t in sorted(recognized) if recognized[t]["model"] == "svm_nogaze"]
+    # Gaze missing for longer than the 1 s timeout from 10 s on: the no-gaze model, then back once gaze is there.
+    assert fallback_times[0] == pytest.approx(11.0, abs=0.15) and fallback_times[-1] == pytest.approx(20.0, abs=0.15)
+    assert models.count("svm_nogaze") == len(fallback_times) and set(models) == {"hgb", "svm_nogaze"}
+    assert all(not recognized[t]["inputs"]["gaze"] for t in fallback_times)
+    assert recognized[9.5]["inputs"]["gaze"] and recognized[22.0]["inputs"]["gaze"]
+    statuses = [p for topic, p in messages if topic == "hara.status"]
+    events = [e for s in statuses for e in s["events"]]
+    assert any("gaze missing: recognizing with svm_nogaze" in e for e in events)
+    assert any("gaze back: recognizing with hgb" in e for e in events)

@@ -15,7 +15,7 @@ from hara.capture.natnet.client import ReceivedFrame
 from hara.capture.recorder import GazeSamples, HeadsetTrack, MocapFrames
 from hara.live import LiveLoop, replay, run_sources
 from hara.live.messages import RecognitionMessage, StatusMessage
-from hara.live.sources import StampedClient
+from hara.live.sources import StampedClient, Tap
 from hara.recording import Recording
 
 
@@ -132,3 +132,35 @@ def test_a_stamped_client_keeps_the_arrival_times_of_its_last_poll():
     assert len(stamped.poll()) == 3
     np.testing.assert_array_equal(stamped.arrivals, [10.0, 11.0, 12.0])
     assert stamped.frames_received == 3 and stamped.as_client() is stamped
+
+
+def test_recording_while_predicting_writes_the_frames_and_gaze_the_loop_took(session, model, folder):
+    from hara.recording_file import RecordingWriter, read_recording
+
+    loop = LiveLoop(model, session.scene)
+    start = time.monotonic()
+    mocap, gaze = PlayedMocap(session, start, stop_after_s=1.5), PlayedGaze(session, start)
+    with RecordingWriter(folder / "taken.h5", session.scene, source="natnet", device_clocks=True) as writer:
+        run_sources(loop, mocap, gaze, start_s=start, duration_s=2.0, record=writer)
+    recorded = read_recording(folder / "taken.h5")
+    frames, samples = loop.buffer.frames_received, loop.buffer.gaze_received
+    assert 150 <= frames == len(recorded) == mocap.frame and samples == len(recorded.gaze) > 100
+    np.testing.assert_allclose(recorded.times_s, session.times_s[:frames], atol=1e-9)
+    np.testing.assert_array_equal(recorded.object_poses, session.object_poses[:frames].astype(np.float32))
+    np.testing.assert_allclose(recorded.gaze.times_s, session.gaze.times_s[:samples], atol=1e-9)
+    np.testing.assert_allclose(recorded.gaze.origins, session.gaze.origins[:samples], atol=1e-6)
+    window = loop.buffer.window(1.0, 0.5)  # what the loop holds is what the file holds
+    rows = np.searchsorted(recorded.times_s, window.times_s[[0, -1]])
+    np.testing.assert_array_equal(recorded.object_poses[rows[0]:rows[1] + 1],
+                                  window.object_poses.astype(np.float32))
+
+
+def test_a_tap_hands_out_what_was_polled_once_and_in_order(session):
+    start = time.monotonic() - 1.0
+    tap = Tap(PlayedMocap(session, start, stop_after_s=10.0))
+    first, second = tap.poll(), tap.poll()
+    taken = tap.take()
+    assert taken is not None and tap.take() is None
+    np.testing.assert_array_equal(taken.frame_numbers, np.concatenate([first.frame_numbers, second.frame_numbers]))
+    assert taken.headset_poses is None and len(tap.recorded.poll()) == 0
+    assert tap.alive and tap.counters()["received"] == len(taken)
