@@ -537,6 +537,8 @@ def test_bad_settings_are_refused() -> None:
         NatNetClient(queue_size=0)
     with pytest.raises(HaraInputError, match="reconnect_after_s must be a positive"):
         NatNetClient(reconnect_after_s=0.0)
+    with pytest.raises(HaraInputError, match=r"gather_s must lie in 0 s up to reconnect_after_s \(2 s\). Got 2.5"):
+        NatNetClient(gather_s=2.5)
     with pytest.raises(HaraInputError, match="224.0.0.0-239.255.255.255"):
         NatNetClient(multicast_group="127.0.0.1")
     with pytest.raises(HaraInputError, match="224.0.0.0-239.255.255.255"):

@@ -558,6 +558,7 @@ def test_the_stand_in_refuses_bad_settings_and_a_busy_port(session: Recording) -
     ({"topics": "gaze.3d."}, "topics must be a non-empty list"),
     ({"queue_size": 0}, "queue size and the round trips must be at least 1"),
     ({"stale_after_s": 0.0}, "timeouts and intervals must be positive"),
+    ({"gather_s": -0.1}, r"gather_s must lie in 0 s up to stale_after_s \(1 s\). Got -0.1"),
 ])
 def test_the_client_refuses_bad_settings(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(HaraInputError, match=match):
