@@ -71,7 +71,7 @@ def _smoother(model: Recognizer | None, smooth: str) -> Any:
 def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer | None, scene: Scene, *,
                publish: Callable[[Any], bool], smooth: str, rate_hz: float, anticipation_rate_hz: float,
                horizon_s: float, gaze_wait_s: float, gaze_timeout_s: float, expects_gaze: bool, catch_up: bool,
-               clock: Callable[[], float], start_time_unix: float) -> LiveLoop:
+               clock: Callable[[], float], start_time_unix: float, view: dict[str, Any] | None = None) -> LiveLoop:
     from hara.anticipation import Anticipator
     from hara.live.loop import LiveLoop, check_model_fits
 
@@ -79,11 +79,45 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
         if model is not None:
             check_model_fits(model, scene)  # a scene from Motive may lack the objects the models know
     anticipator = Anticipator(scorer, horizon_s=horizon_s) if anticipation_rate_hz > 0 else None
-    return LiveLoop(recognizer, scene, rate_hz=rate_hz, smoother=_smoother(recognizer, smooth),
+    loop = LiveLoop(recognizer, scene, rate_hz=rate_hz, smoother=_smoother(recognizer, smooth),
                     anticipator=anticipator, anticipation_rate_hz=anticipation_rate_hz or 1.0, publish=publish,
                     fallback=fallback, fallback_smoother=_smoother(fallback, smooth), gaze_timeout_s=gaze_timeout_s,
                     gaze_wait_s=gaze_wait_s, expects_gaze=expects_gaze, catch_up=catch_up,
                     anticipate_in_thread=not catch_up, clock=clock, start_time_unix=start_time_unix)
+    if view is not None:
+        from hara.live.publish import Fanout
+        from hara.live.viewer import LiveViewer, open_viewer
+
+        stream = open_viewer(save=view.get("save"), name=view["name"], start_time_unix=start_time_unix)
+        loop.publish = Fanout(publish, LiveViewer(stream, loop.buffer, recognizer.vocabulary_))
+        say(f"Rerun: saving to {view['save']}" if view.get("save") is not None else "Rerun: streaming to the viewer")
+    return loop
+
+
+def _close(loop: LiveLoop) -> None:
+    """Stop the loop's anticipation thread, and log the last frames to Rerun (when it streams there)."""
+    from hara.live.publish import Fanout
+
+    loop.close()
+    if isinstance(loop.publish, Fanout):
+        loop.publish.close()
+
+
+def _view_options(rerun: bool, save: Path | None, force: bool, name: str) -> dict[str, Any] | None:
+    """What --rerun / --rerun-save ask for (checked before anything starts); None for neither."""
+    from hara.viz.rerun_session import choose_view_target, display_available
+
+    if rerun and save is not None:
+        raise HaraInputError("--rerun streams to the viewer, --rerun-save to a file: give one of them.")
+    if save is not None:
+        choose_view_target(save, save, force=force)  # hara view's checks: .rrd, not there unless --force, its folder
+        return {"save": save, "name": name}
+    if rerun:
+        if not display_available():
+            raise HaraInputError("--rerun opens the Rerun viewer, and no display ($DISPLAY, $WAYLAND_DISPLAY) is set: "
+                                 "save with --rerun-save FILE.rrd instead.")
+        return {"save": None, "name": name}
+    return None
 
 
 def _peak_memory_mb() -> float:
@@ -165,9 +199,13 @@ def _without_nan(value: Any) -> Any:
               show_default=True, help="Seconds without gaze after which it counts as missing.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds [default: the end of a replay, or Ctrl-C].")
+@click.option("--rerun", "rerun", is_flag=True,
+              help="Stream the scene and the predictions to the Rerun viewer (spawned, or one already running).")
+@click.option("--rerun-save", "rerun_save", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Stream them into this Rerun file (.rrd) instead: no display needed.")
 @click.option("--record", "record_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="--natnet / --lsl: also record the streams into this new session file while predicting.")
-@click.option("--force", is_flag=True, help="Overwrite the --record file if it exists.")
+@click.option("--force", is_flag=True, help="Overwrite the --record and --rerun-save files if they exist.")
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write counts, rates, skipped steps, latency percentiles, CPU and memory as JSON here at the end.")
 @click.option("--quiet", is_flag=True, help="No status line.")
@@ -176,7 +214,8 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
          command_port: int, data_port: int, local_ip: str, natnet_version: str, connect_timeout: float,
          min_confidence: float, address: str, use_json: bool, high_water_mark: int, wait_s: float, rate_hz: float,
          anticipation_rate_hz: float, horizon_s: float, smooth: str, gaze_wait_s: float, fallback_file: Path | None,
-         gaze_timeout_s: float, duration_s: float | None, record_path: Path | None, force: bool,
+         gaze_timeout_s: float, duration_s: float | None, rerun: bool, rerun_save: Path | None,
+         record_path: Path | None, force: bool,
          stats_path: Path | None, quiet: bool) -> None:
     """Recognize (and anticipate) the activity on live streams and publish it on ZeroMQ.
 
@@ -198,8 +237,10 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
         _check_record_path(record_path, force=force, live_source=natnet_host is not None)
     recognizer, scorer, fallback = _load_models(model_files, fallback_file)
     show = None if quiet else _status_shower()
+    name = replay_path.stem if replay_path is not None else (f"live {natnet_host}" if natnet_host else "simulated")
     options = {"smooth": smooth, "rate_hz": rate_hz, "anticipation_rate_hz": anticipation_rate_hz,
-               "horizon_s": horizon_s, "gaze_wait_s": gaze_wait_s, "gaze_timeout_s": gaze_timeout_s}
+               "horizon_s": horizon_s, "gaze_wait_s": gaze_wait_s, "gaze_timeout_s": gaze_timeout_s,
+               "view": _view_options(rerun, rerun_save, force, name)}
     if natnet_host is None:
         from hara.live.loop import check_model_fits
 
@@ -229,7 +270,7 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
             try:
                 final = replay(loop, recording, speed=speed, duration_s=duration_s, stop=stop, on_status=show)
             finally:
-                loop.close()
+                _close(loop)
             recorded = None
             source = f"replay {replay_path}" if replay_path is not None else f"simulate seed {seed}"
     if not quiet:
@@ -329,7 +370,7 @@ def _run_live_sources(loop: LiveLoop, mocap: Any, gaze: Any, stop: threading.Eve
             final = run_sources(loop, mocap, gaze, start_s=clock(), duration_s=duration_s, stop=stop, on_status=show,
                                 arrivals=arrivals, record=None if record_path is None else writer)
     finally:
-        loop.close()
+        _close(loop)
     if record_path is None:
         return final, None
     return final, {"path": str(record_path), "frames": writer.frames_written, "gaze_samples": writer.gaze_written}

@@ -299,6 +299,18 @@ class LiveBuffer:
                          self._frames.view("joints")[frames].copy(), gaze, start_time_unix=self.start_time_unix,
                          source="live")
 
+    def after(self, frames_after_s: float, gaze_after_s: float) -> Recording:
+        """The kept frames later than ``frames_after_s`` and gaze samples later than ``gaze_after_s`` (copies):
+        what arrived since a reader last looked (the live viewer)."""
+        frame_times, gaze_times = self._frames.view("times"), self._gaze.view("times")
+        frames = slice(int(np.searchsorted(frame_times, frames_after_s, side="right")), None)
+        gaze = slice(int(np.searchsorted(gaze_times, gaze_after_s, side="right")), None)
+        stream = GazeStream(gaze_times[gaze].copy(), self._gaze.view("origins")[gaze].copy(),
+                            self._gaze.view("far_points")[gaze].copy(), self._gaze.view("confidence")[gaze].copy())
+        return Recording(self.scene, frame_times[frames].copy(), self._frames.view("objects")[frames].copy(),
+                         self._frames.view("joints")[frames].copy(), stream, start_time_unix=self.start_time_unix,
+                         source="live")
+
     def frame_arrival_from(self, time_s: float) -> float:
         """When the first kept frame at or after ``time_s`` arrived; NaN when none has."""
         return _arrival_from(self._frames, time_s)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import re
 import time
+from collections.abc import Callable
 
 import zmq
 
@@ -143,6 +144,26 @@ class Publisher:
         self.close()
 
 
+class Fanout:
+    """A publish callable that hands each message to the publisher, then to the others; the publisher's answer."""
+
+    def __init__(self, publish: Callable[[Message], bool | None], *others: Callable[[Message], object]) -> None:
+        self.publish, self.others = publish, others
+
+    def __call__(self, message: Message) -> bool | None:
+        sent = self.publish(message)
+        for other in self.others:
+            other(message)
+        return sent
+
+    def close(self) -> None:
+        """Close the others that can be closed (a :class:`LiveViewer` logs its last frames and flushes)."""
+        for other in self.others:
+            close = getattr(other, "close", None)
+            if close is not None:
+                close()
+
+
 class Subscriber:
     """Receives live messages: connects a SUB socket and decodes what arrives.
 
@@ -205,4 +226,4 @@ class Subscriber:
         self.close()
 
 
-__all__ = ["DEFAULT_ADDRESS", "DEFAULT_HIGH_WATER_MARK", "DEFAULT_SEND_BUFFER_BYTES", "Publisher", "Subscriber", "check_address"]
+__all__ = ["DEFAULT_ADDRESS", "DEFAULT_HIGH_WATER_MARK", "DEFAULT_SEND_BUFFER_BYTES", "Fanout", "Publisher", "Subscriber", "check_address"]
