@@ -113,6 +113,7 @@ while True:
     t = frame / 120
     poses = np.full((12, 9, 7), float(frame))
     poses[:, :, 0] = (frame + np.arange(12))[:, None]
+    poses[:, :, 3:] = [0.0, 0.0, 0.0, 1.0]  # a zero quaternion would read as untracked
     writer.append_frames((frame + np.arange(12)) / 120, poses, np.zeros((12, 13, 7)))
     frame += 12
     print(frame, flush=True)

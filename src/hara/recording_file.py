@@ -24,26 +24,18 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara import __version__
+from hara import recording_checks as checks
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.recording import GazeStream, Recording
+from hara.recording_checks import FORMAT_NAME, FORMAT_VERSION, HDF5_SIGNATURE
+from hara.recording_checks import LIBRARY_ERRORS as _LIBRARY_ERRORS
+from hara.recording_checks import check_layout as _check_layout
+from hara.recording_checks import reading as _reading
 from hara.scene import Scene, scene_from_yaml
-
-FORMAT_NAME = "hara-recording"
-FORMAT_VERSION = 1
-_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 # Stored as float32 (0.5 µm at 5 m, half the size of float64); times stay float64.
 _POSE_DTYPE = np.float32
-_REQUIRED_DATASETS = (
-    "mocap/times_s",
-    "mocap/object_poses",
-    "mocap/joint_poses",
-    "gaze/times_s",
-    "gaze/origins",
-    "gaze/far_points",
-    "gaze/confidence",
-)
 
 
 def _check_new_path(path: Path, force: bool) -> None:
@@ -342,7 +334,7 @@ def write_labels(path: str | Path, labels: Segments) -> None:
         When the file is missing or not a readable hara recording, or its folder is not writable.
     """
     path = Path(path)
-    with _open(path) as root:
+    with _reading(path) as root:
         _check_layout(root, path)
     _remove_stale_copies(path)
     # Same folder, so the rename stays on one file system; the name tells a leftover apart.
@@ -412,100 +404,81 @@ def _fsync_folder(folder: Path) -> None:
         os.close(descriptor)
 
 
-def _open(path: Path, *, mode: str = "r") -> h5py.File:
-    if not path.exists():
-        raise HaraInputError(f"{path}: no such file.")
-    if path.is_dir():
-        raise HaraInputError(f"{path}: is a folder, not a recording file.")
-    with path.open("rb") as handle:
-        signature = handle.read(8)
-    if signature != _HDF5_SIGNATURE:
-        raise HaraInputError(f"{path}: not an HDF5 file (a hara recording is HDF5).")
-    try:
-        return h5py.File(path, mode)
-    except OSError as first:
-        text = str(first).lower()
-        if "truncated" in text:
-            raise HaraInputError(f"{path}: the HDF5 file is truncated (cut off before its end).") from first
-        if mode == "r":
-            try:  # a file whose SWMR writer died still carries the "open for writing" flag
-                return h5py.File(path, "r", swmr=True)
-            except OSError:
-                pass
-        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({first}).") from first
-
-
-def _check_layout(root: h5py.File, path: Path) -> int:
-    name = root.attrs.get("format")
-    if isinstance(name, bytes):
-        name = name.decode()
-    if name != FORMAT_NAME:
-        raise HaraInputError(f"{path}: an HDF5 file, but not a hara recording (its 'format' attribute is missing).")
-    version = int(root.attrs.get("format_version", -1))
-    if version != FORMAT_VERSION:
-        raise HaraInputError(
-            f"{path}: recording format version {version} is not supported; this hara reads version {FORMAT_VERSION}."
-        )
-    for dataset in _REQUIRED_DATASETS:
-        if dataset not in root:
-            raise HaraInputError(f"{path}: not a complete hara recording; the dataset /{dataset} is missing.")
-    return version
-
-
-def _complete_rows(group: h5py.Group, names: tuple[str, ...]) -> dict[str, NDArray[Any]]:
-    """Rows that every dataset of the group holds, without the NaN-time rows of a crash."""
-    length = min(group[name].shape[0] for name in names)
-    columns = {name: group[name][:length] for name in names}
-    finite = np.isfinite(columns["times_s"])
-    if not finite.all():
-        last = int(np.flatnonzero(finite)[-1]) + 1 if finite.any() else 0
-        columns = {name: values[:last] for name, values in columns.items()}
-    return columns
-
-
 def read_recording(path: str | Path) -> Recording:
     """Read a recording file, including one a crashed writer left behind.
+
+    Every dataset and attribute is checked (``docs/file-format.md`` lists the checks): real
+    numbers of the scene's shapes, streams whose lengths agree, finite times in order within
+    :data:`hara.recording_checks.MAX_SPAN_S`, finite poses and gaze (NaN: untracked; a pose
+    whose quaternion is all zero is untracked too), confidences in 0..1. Stored labels that run
+    past the recording's end are cut at its end.
 
     Raises
     ------
     HaraInputError
-        When the file is missing, not HDF5, truncated, of another layout or format version,
-        or its content is inconsistent.
+        When the file is missing, not HDF5, damaged, truncated, of another layout or format
+        version, or its content fails a check; the message names the file and the dataset.
     """
     path = Path(path)
-    with _open(path) as root:
+    with _reading(path) as root:
         _check_layout(root, path)
-        try:
-            scene = scene_from_yaml(_text(root.attrs["scene_yaml"]), source=f"{path} (scene)")
-            mocap = _complete_rows(root["mocap"], ("times_s", "object_poses", "joint_poses"))
-            gaze = _complete_rows(root["gaze"], ("times_s", "origins", "far_points", "confidence"))
-            labels = _read_labels(root, path)
-            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
-            source = _text(root.attrs.get("source", "unknown"))
-            start_time = float(root.attrs.get("start_time_unix", 0.0))
-        except (KeyError, OSError, ValueError) as exc:
-            if isinstance(exc, HaraInputError):
-                raise
-            raise HaraInputError(f"{path}: the recording is damaged ({exc}).") from exc
+        scene = _read_scene(root, path)
+        n_objects, n_joints = len(scene.objects), len(scene.skeleton.joints)
+        mocap = checks.stream_rows(
+            root, "mocap", {"object_poses": (n_objects, 7), "joint_poses": (n_joints, 7)}, path,
+            strictly_increasing=True, what=f" for the scene's {n_objects} objects and {n_joints} joints")
+        gaze = checks.stream_rows(root, "gaze", {"origins": (3,), "far_points": (3,), "confidence": ()}, path,
+                                  strictly_increasing=False)
+        labels = _read_labels(root, path)
+        metadata = _read_metadata(root, path)
+        source = checks.text_attribute(root, "source", path, default="unknown")
+        start_time = checks.finite_number_attribute(root, "start_time_unix", path, default=0.0)
+    for name in ("object_poses", "joint_poses"):
+        checks.check_finite_or_nan(mocap[name], f"/mocap/{name}", path)
+    for name in ("origins", "far_points", "confidence"):
+        checks.check_finite_or_nan(gaze[name], f"/gaze/{name}", path)
+    checks.check_confidence(gaze["confidence"], "/gaze/confidence", path)
     try:
-        return Recording(
+        recording = Recording(
             scene=scene,
             times_s=mocap["times_s"],
-            object_poses=mocap["object_poses"].astype(np.float64),
-            joint_poses=mocap["joint_poses"].astype(np.float64),
+            object_poses=checks.untracked_zero_quaternions(mocap["object_poses"].astype(np.float64)),
+            joint_poses=checks.untracked_zero_quaternions(mocap["joint_poses"].astype(np.float64)),
             gaze=GazeStream(
                 gaze["times_s"],
                 gaze["origins"].astype(np.float64),
                 gaze["far_points"].astype(np.float64),
                 gaze["confidence"].astype(np.float64),
             ),
-            labels=labels,
             start_time_unix=start_time,
             source=source,
-            metadata={str(k): str(v) for k, v in metadata.items()},
+            metadata=metadata,
         )
     except HaraInputError as exc:
         raise HaraInputError(f"{path}: {exc}") from exc
+    if labels is None:
+        return recording
+    end_s = float(recording.times_s[0]) + recording.duration_s if len(recording) else 0.0
+    return recording.with_labels(_within(labels, end_s, path))
+
+
+def _within(labels: Segments, end_s: float, path: Path) -> Segments:
+    """The stored labels cut at the recording's end (a labeling longer than its recording)."""
+    if labels.boundaries_s[-1] <= end_s:
+        return labels
+    if labels.boundaries_s[0] >= end_s:
+        raise HaraInputError(f"{path}: the stored labels start at {labels.boundaries_s[0]:.6g} s, after the "
+                             f"recording's end at {end_s:.3f} s.")
+    return labels.clipped(float(labels.boundaries_s[0]), end_s)
+
+
+def _read_scene(root: h5py.File, path: Path) -> Scene:
+    return scene_from_yaml(checks.text_attribute(root, "scene_yaml", path), source=f"{path} (scene)")
+
+
+def _read_metadata(root: h5py.File, path: Path) -> dict[str, str]:
+    metadata = checks.json_attribute(root, "metadata_json", path, kind=dict, default="{}")
+    return {str(k): str(v) for k, v in metadata.items()}
 
 
 @dataclass(frozen=True)
@@ -533,33 +506,31 @@ class RecordingHeader:
 def read_recording_header(path: str | Path) -> RecordingHeader:
     """Read the scene, labels, frame count and span of a recording file, not its frames.
 
+    The frame times are read and checked as :func:`read_recording` checks them; the poses only
+    for their dtype and shape.
+
     Raises
     ------
     HaraInputError
         As :func:`read_recording` for a file that is not a readable recording.
     """
     path = Path(path)
-    with _open(path) as root:
+    with _reading(path) as root:
         _check_layout(root, path)
-        try:
-            scene = scene_from_yaml(_text(root.attrs["scene_yaml"]), source=f"{path} (scene)")
-            labels = _read_labels(root, path)
-            times = root["mocap/times_s"]
-            n = int(times.shape[0])
-            first = float(times[0]) if n else float("nan")
-            last = float(times[n - 1]) if n else float("nan")
-            if n and not np.isfinite(last):  # the NaN-time tail of a crashed writer
-                finite = np.flatnonzero(np.isfinite(times[:]))
-                n = int(finite[-1]) + 1 if finite.size else 0
-                last = float(times[n - 1]) if n else float("nan")
-            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
-        except (KeyError, OSError, ValueError) as exc:
-            if isinstance(exc, HaraInputError):
-                raise
-            raise HaraInputError(f"{path}: the recording is damaged ({exc}).") from exc
-    if not isinstance(metadata, dict):
-        raise HaraInputError(f"{path}: the recording's metadata must be a JSON object. Got {type(metadata).__name__}.")
-    return RecordingHeader(scene, labels, n, first, last, {str(k): str(v) for k, v in metadata.items()})
+        scene = _read_scene(root, path)
+        n_objects, n_joints = len(scene.objects), len(scene.skeleton.joints)
+        times, _ = checks.stream_times(
+            root, "mocap", {"object_poses": (n_objects, 7), "joint_poses": (n_joints, 7)}, path,
+            strictly_increasing=True, what=f" for the scene's {n_objects} objects and {n_joints} joints")
+        labels = _read_labels(root, path)
+        metadata = _read_metadata(root, path)
+    n = int(times.size)
+    first = float(times[0]) if n else float("nan")
+    last = float(times[-1]) if n else float("nan")
+    if labels is not None:
+        period = float(np.median(np.diff(times))) if n >= 2 else 1.0 / 120.0
+        labels = _within(labels, last + period if n else 0.0, path)
+    return RecordingHeader(scene, labels, n, first, last, metadata)
 
 
 def is_recording_file(path: str | Path) -> bool:
@@ -570,11 +541,12 @@ def is_recording_file(path: str | Path) -> bool:
     path = Path(path)
     try:
         with path.open("rb") as handle:
-            if handle.read(8) != _HDF5_SIGNATURE:
+            if handle.read(8) != HDF5_SIGNATURE:
                 return False
         with h5py.File(path, "r") as root:
-            return _text(root.attrs.get("format", "")) == FORMAT_NAME
-    except (OSError, RuntimeError, KeyError, ValueError):  # h5py raises all of these for damaged files
+            name = root.attrs.get("format", "")
+            return (name.decode(errors="replace") if isinstance(name, bytes) else name) == FORMAT_NAME
+    except _LIBRARY_ERRORS:  # h5py raises all of these for damaged files
         return False
 
 
@@ -588,28 +560,29 @@ def read_recording_metadata(path: str | Path) -> dict[str, str]:
         metadata is not a JSON object.
     """
     path = Path(path)
-    with _open(path) as root:
+    with _reading(path) as root:
         _check_layout(root, path)
-        try:
-            metadata = json.loads(_text(root.attrs.get("metadata_json", "{}")))
-        except (OSError, ValueError) as exc:
-            raise HaraInputError(f"{path}: the recording's metadata is damaged ({exc}).") from exc
-    if not isinstance(metadata, dict):
-        raise HaraInputError(f"{path}: the recording's metadata must be a JSON object. Got {type(metadata).__name__}.")
-    return {str(k): str(v) for k, v in metadata.items()}
-
-
-def _text(value: Any) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)
+        return _read_metadata(root, path)
 
 
 def _read_labels(root: h5py.File, path: Path) -> Segments | None:
     group = root.get("labels")
-    if group is None or group["label_ids"].shape[0] == 0:
+    if group is None:
         return None
-    names = json.loads(_text(group.attrs["vocabulary"]))
-    vocabulary = LabelVocabulary(tuple(names), _text(group.attrs["background"]))
+    if not isinstance(group, h5py.Group):
+        raise HaraInputError(f"{path}: /labels must be a group of datasets.")
+    ids_node = checks.dataset(root, "labels/label_ids", path)
+    bounds_node = checks.dataset(root, "labels/boundaries_s", path)
+    checks.check_numeric(ids_node, path, tail=(), what="", integer=True)
+    checks.check_numeric(bounds_node, path, tail=(), what="")
+    if ids_node.shape[0] == 0:
+        return None
+    names = checks.json_attribute(group, "vocabulary", path, kind=list, default="null")
+    if not all(isinstance(name, str) for name in names):
+        raise HaraInputError(f"{path}: the attribute 'vocabulary' of /labels must be a JSON list of label names.")
+    background = checks.text_attribute(group, "background", path)
     try:
-        return Segments(group["boundaries_s"][:], group["label_ids"][:].astype(np.int64), vocabulary)
+        vocabulary = LabelVocabulary(tuple(names), background)
+        return Segments(bounds_node[:].astype(np.float64), ids_node[:].astype(np.int64), vocabulary)
     except HaraInputError as exc:
         raise HaraInputError(f"{path}: the stored labels are invalid ({exc}).") from exc
