@@ -80,6 +80,7 @@ def _gl_view_window() -> Any:
 
     window = GLViewWindow()
     surface = QtGui.QSurfaceFormat()
+    surface.setSwapInterval(0)
     surface.setDepthBufferSize(24)  # a window, unlike a QOpenGLWidget, has no depth buffer unless asked
     window.setFormat(surface)
     return window
@@ -101,6 +102,13 @@ def _names_item(names: list[str]) -> Any:
             self.points = np.zeros((len(names), 3))
             self.shown = np.zeros(len(names), dtype=bool)
             self.font = QtGui.QFont("Sans", 9)
+            metrics = QtGui.QFontMetrics(self.font)
+            # laid out once: a static text draws from its cached layout, where drawText lays it out every frame
+            self.texts = [QtGui.QStaticText(name) for name in names]
+            for text in self.texts:
+                text.prepare(QtGui.QTransform(), self.font)
+            self.boxes = [metrics.boundingRect(name) for name in names]  # relative to the baseline's start
+            self.line_height = metrics.height()
 
         def paint(self) -> None:
             self.setupGLState()
@@ -112,17 +120,14 @@ def _names_item(names: list[str]) -> Any:
             painter.setPen(QtGui.QColor(25, 25, 25))
             painter.setFont(self.font)
             painter.setRenderHint(QtGui.QPainter.RenderHint.TextAntialiasing)
-            metrics = QtGui.QFontMetrics(self.font)
             placed: list[QtCore.QRect] = []
-            for name, point, shown in zip(self.names, self.points.tolist(), self.shown.tolist(), strict=True):
-                if not shown:
-                    continue
-                at = project.map(QtGui.QVector3D(*point)).toPoint()
-                box = metrics.boundingRect(name).translated(at)
+            for n in np.flatnonzero(self.shown).tolist():
+                at = project.map(QtGui.QVector3D(*self.points[n].tolist())).toPoint()
+                box = self.boxes[n].translated(at)
                 while any(box.intersects(other) for other in placed):  # names of objects close together: stacked
-                    box.translate(0, metrics.height())
+                    box.translate(0, self.line_height)
                 placed.append(box)
-                painter.drawText(box.bottomLeft() - QtCore.QPoint(0, metrics.descent()), name)
+                painter.drawStaticText(box.topLeft(), self.texts[n])
             painter.end()
 
     return NamesItem()
@@ -169,10 +174,9 @@ class SceneView3D(QtWidgets.QWidget):
         self._edges = gl.GLLinePlotItem(mode="lines", width=1.5, antialias=False)
         self._bones = gl.GLLinePlotItem(mode="lines", width=5.0, antialias=False)
         self._joints = gl.GLScatterPlotItem(size=9.0, pxMode=True)
-        self._gaze = gl.GLLinePlotItem(mode="line_strip", width=3.0, color=_rgba(GAZE_COLOR), antialias=False)
-        self._trails = [gl.GLLinePlotItem(mode="line_strip", width=2.5, color=_HAND_TRAIL, antialias=False)
-                        for _ in range(2)]
-        for item in (self._edges, self._bones, self._joints, self._gaze, *self._trails):
+        # the gaze ray and the hands' paths as one item of segments, each in its colour (an item costs a draw call)
+        self._paths = gl.GLLinePlotItem(mode="lines", width=2.5, antialias=False)
+        for item in (self._edges, self._bones, self._joints, self._paths):
             item.setGLOptions("opaque")
             self.view.addItem(item)
         self._names = _names_item([obj.name for obj in objects])
@@ -200,9 +204,13 @@ class SceneView3D(QtWidgets.QWidget):
         self._joints.setVisible(frame.joints.size > 0)
         if frame.joints.size:
             self._joints.setData(pos=frame.joints, color=_darker(skeleton_color, 0.7))
-        _set_lines(self._gaze, frame.gaze if frame.gaze is not None else np.zeros((0, 3)))
-        for n, item in enumerate(self._trails):
-            _set_lines(item, frame.hand_trails[n] if n < len(frame.hand_trails) else np.zeros((0, 3)))
+        paths = [frame.gaze] if frame.gaze is not None else []
+        colors = [np.broadcast_to(_rgba(GAZE_COLOR), (len(paths) and 2, 4))]
+        for trail in frame.hand_trails:
+            paths.append(np.stack([trail[:-1], trail[1:]], axis=1).reshape(-1, 3))  # a strip as its segments
+            colors.append(np.broadcast_to(_HAND_TRAIL, (paths[-1].shape[0], 4)))
+        points = np.concatenate(paths) if paths else np.zeros((0, 3))
+        _set_lines(self._paths, points, color=np.concatenate(colors))
         self.view.update()
 
 

@@ -1,7 +1,10 @@
 """The two time strips of the labeling tool: the overview of the whole session and the detail strip.
 
 Both draw segments as images of label colours sampled at pixel columns, so a redraw costs the
-strip's width, not the number of segments. The detail strip adds the boundaries in view (a
+strip's width, not the number of segments. A change of position moves only the position's line:
+the overview's when it moves by a pixel, and the detail strip's within the middle of the strip
+(:data:`RECENTRE_MARGIN`); the strip's seconds are drawn again when the position nears an edge
+(it is centred again) or the labels change. The detail strip adds the boundaries in view (a
 press within 6 pixels of one drags it), the names of wide segments, and, with a model, rows of
 its predicted labels and of its per-class scores.
 """
@@ -24,6 +27,9 @@ from hara.labeltool.prelabel import PreLabels
 COLUMNS = 1600
 _WHITE = np.array([255, 255, 255], dtype=np.uint8)
 _MARKER_PEN = (220, 20, 20)
+#: The detail strip is centred on the position again when the position comes this close to an edge
+#: (a share of the strip's width); until then only its line moves.
+RECENTRE_MARGIN = 0.2
 
 
 def format_time(time_s: float) -> str:
@@ -162,7 +168,10 @@ class OverviewBar(QtWidgets.QWidget):
             self.ticks.setData([], [])
 
     def set_position(self, time_s: float) -> None:
-        self.marker.setValue(time_s)
+        """Move the position's line, when that moves it by half a pixel or more."""
+        seconds_per_pixel = (self._span[1] - self._span[0]) / max(self.plot.getViewBox().width(), 1.0)
+        if abs(time_s - self.marker.value()) >= 0.5 * seconds_per_pixel:
+            self.marker.setValue(time_s)
 
 
 class DetailStrip(QtWidgets.QWidget):
@@ -204,6 +213,9 @@ class DetailStrip(QtWidgets.QWidget):
         self.drag_line.hide()
         self.plot.addItem(self.drag_line)
         self.dragged: int | None = None
+        #: The seconds shown, (start, width); None before the first drawing.
+        self.drawn: tuple[float, float] | None = None
+        self._stale = True  # the labels or the model changed since the strip was drawn
         self._lines_shown: tuple[int, bytes] | None = None
         self._names: list[pg.TextItem] = []
         self._editor: LabelEditor | None = None
@@ -237,6 +249,7 @@ class DetailStrip(QtWidgets.QWidget):
             ticks += [(self.rows - 1.5, "model")] + [(len(names) - 0.5 - n, name) for n, name in enumerate(names)]
         self.plot.getAxis("left").setTicks([ticks])
         self.plot.setYRange(0.0, float(self.rows), padding=0.0)
+        self._stale = True
         self.setFixedHeight(72 + (40 if prelabels is None else 18 * self.rows))
         self.model_image.setVisible(prelabels is not None)
         self.scores_image.setVisible(prelabels is not None)
@@ -244,14 +257,27 @@ class DetailStrip(QtWidgets.QWidget):
     def set_labels(self, editor: LabelEditor) -> None:
         self._editor = editor
         self._lines_shown = None
+        self._stale = True
 
-    def update_view(self, time_s: float, width_s: float) -> None:
-        """Draw the ``width_s`` seconds centred on ``time_s``."""
+    def update_view(self, time_s: float, width_s: float, *, centre: bool = False) -> None:
+        """Show ``time_s`` in a strip ``width_s`` wide: only the line moves while ``time_s`` stays off its edges.
+
+        The strip is centred on ``time_s`` again when ``time_s`` comes within :data:`RECENTRE_MARGIN`
+        of an edge, the width changed, or ``centre`` is true (a drag of the strip, which follows the
+        mouse); it is drawn again where it is when the labels or the model changed.
+        """
         if self._editor is None:
             return
-        start, end = time_s - 0.5 * width_s, time_s + 0.5 * width_s
-        self.plot.setXRange(start, end, padding=0.0)
         self.marker.setValue(time_s)
+        drawn = self.drawn
+        keep = (not centre and drawn is not None and drawn[1] == width_s
+                and drawn[0] + RECENTRE_MARGIN * width_s <= time_s <= drawn[0] + (1.0 - RECENTRE_MARGIN) * width_s)
+        if keep and not self._stale:
+            return
+        start = drawn[0] if keep and drawn is not None else time_s - 0.5 * width_s
+        end = start + width_s
+        self.drawn, self._stale = (start, width_s), False
+        self.plot.setXRange(start, end, padding=0.0)
         times = start + (np.arange(COLUMNS) + 0.5) * width_s / COLUMNS
         editor, rows = self._editor, self.rows
         ids = column_label_ids(editor.boundaries_s, editor.label_ids, times)
@@ -308,6 +334,7 @@ class DetailStrip(QtWidgets.QWidget):
             index, self.dragged = self.dragged, None
             self.drag_line.hide()
             self._lines_shown = None
+            self._stale = True
             self._on_move_boundary(index, time_s)
 
     def _draw_names(self, start: float, end: float) -> None:

@@ -148,11 +148,13 @@ class LabelWindow(QtWidgets.QMainWindow):
         outer.addLayout(top, stretch=1)
         self.info = QtWidgets.QLabel()
         self.info.setTextFormat(QtCore.Qt.TextFormat.RichText)
+        # a line whose text changes at every frame must not make the layout move the widgets around it
+        self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
+        self.info.setFixedHeight(self.info.fontMetrics().height() + 6)
         outer.addWidget(self.info)
         self.overview = OverviewBar(self.seek)
         outer.addWidget(self.overview)
-        self.detail = DetailStrip(self.seek, lambda dx: self.seek(self.position_s + dx), self.do_zoom,
-                                  self._boundary_dragged)
+        self.detail = DetailStrip(self.seek, self._pan, self.do_zoom, self._boundary_dragged)
         outer.addWidget(self.detail)
         self.stats_label = QtWidgets.QLabel()
         self.saved_label = QtWidgets.QLabel()
@@ -342,11 +344,15 @@ class LabelWindow(QtWidgets.QMainWindow):
     # ----------------------------------------------------------------------------------
     # Position and drawing
 
-    def seek(self, time_s: float) -> None:
-        """Move the position (clamped to the session) and redraw."""
+    def seek(self, time_s: float, *, centre: bool = False) -> None:
+        """Move the position (clamped to the session) and redraw; ``centre`` the detail strip on it."""
         session = self.session
         self.position_s = min(max(float(time_s), session.start_s), session.end_s)
-        self.redraw()
+        self.redraw(centre=centre)
+
+    def _pan(self, seconds: float) -> None:
+        """A drag of the detail strip: the position moves, and the strip with it like paper under a finger."""
+        self.seek(self.position_s + seconds, centre=True)
 
     @property
     def frame(self) -> int:
@@ -372,11 +378,11 @@ class LabelWindow(QtWidgets.QMainWindow):
             return len(self._recording)
         return self._header.n_frames if self._header is not None else 0
 
-    def redraw(self) -> None:
-        """Draw everything that depends on the position."""
+    def redraw(self, *, centre: bool = False) -> None:
+        """Draw everything that depends on the position (``centre``: the detail strip centred on it)."""
         editor, t = self.session.editor, self.position_s
         self.overview.set_position(t)
-        self.detail.update_view(t, self.width_s)
+        self.detail.update_view(t, self.width_s, centre=centre)
         k = editor.segment_at(t)
         label_id = int(editor.label_ids[k])
         color = SKELETON_COLOR if label_id == editor.vocabulary.background_id else editor.vocabulary.color(label_id)
