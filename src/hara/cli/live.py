@@ -159,6 +159,9 @@ def _without_nan(value: Any) -> Any:
 @click.option("--speed", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
               help="--replay / --simulate: multiple of real time; 0: as fast as possible, every step computed.")
 @click.option("--natnet", "natnet_host", default=None, help="Motive's address (or the stand-in's: 127.0.0.1).")
+@click.option("--lsl", "lsl_names", multiple=True,
+              help="Lab Streaming Layer streams instead of NatNet: the motion-capture stream's name, then (repeat "
+                   "--lsl) the gaze stream's; needs --scene.")
 @click.option("--pupil", "pupil_address", default=None,
               help="With --natnet: Pupil Capture's address, HOST or HOST:PORT (default port 50020).")
 @click.option("--simulate", is_flag=True, help="Play the simulated lab (--minutes of it).")
@@ -210,7 +213,7 @@ def _without_nan(value: Any) -> Any:
               help="Write counts, rates, skipped steps, latency percentiles, CPU and memory as JSON here at the end.")
 @click.option("--quiet", is_flag=True, help="No status line.")
 def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, natnet_host: str | None,
-         pupil_address: str | None, simulate: bool, minutes: float, seed: int, scene_file: Path | None,
+         lsl_names: tuple[str, ...], pupil_address: str | None, simulate: bool, minutes: float, seed: int, scene_file: Path | None,
          command_port: int, data_port: int, local_ip: str, natnet_version: str, connect_timeout: float,
          min_confidence: float, address: str, use_json: bool, high_water_mark: int, wait_s: float, rate_hz: float,
          anticipation_rate_hz: float, horizon_s: float, smooth: str, gaze_wait_s: float, fallback_file: Path | None,
@@ -219,29 +222,38 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
          stats_path: Path | None, quiet: bool) -> None:
     """Recognize (and anticipate) the activity on live streams and publish it on ZeroMQ.
 
-    Frames come from Motive (--natnet, with Pupil Capture's gaze: --pupil), a session file
-    (--replay) or the simulated lab (--simulate). Topics hara.recognition, hara.anticipation
+    Frames come from Motive (--natnet, with Pupil Capture's gaze: --pupil), Lab Streaming
+    Layer streams (--lsl MOCAP [--lsl GAZE]), a session file (--replay) or the simulated lab
+    (--simulate). Topics hara.recognition, hara.anticipation
     and hara.status, msgpack (or --json), schema in docs/live.md; `hara listen` prints them.
     """
     from hara.live.publish import Publisher, check_address
 
-    if sum((replay_path is not None, natnet_host is not None, simulate)) != 1:
-        raise HaraInputError("Say where frames come from: --replay SESSION.h5, --natnet HOST or --simulate "
-                             "(one of them).")
+    if sum((replay_path is not None, natnet_host is not None, bool(lsl_names), simulate)) != 1:
+        raise HaraInputError("Say where frames come from: --replay SESSION.h5, --natnet HOST, --lsl NAME or "
+                             "--simulate (one of them).")
     if pupil_address is not None and natnet_host is None:
-        raise HaraInputError("--pupil goes with --natnet (a replayed or simulated session brings its own gaze).")
+        raise HaraInputError("--pupil goes with --natnet (with --lsl, name the gaze stream with a second --lsl; a "
+                             "replayed or simulated session brings its own gaze).")
+    if lsl_names and scene_file is None:
+        raise HaraInputError("Lab Streaming Layer streams carry no scene: give --scene SCENE.yaml with --lsl.")
+    if len(lsl_names) > 2:
+        raise HaraInputError(f"--lsl takes the motion-capture stream and at most one gaze stream. Got {len(lsl_names)}: "
+                             f"{', '.join(lsl_names)}.")
+    live_source = natnet_host is not None or bool(lsl_names)
     check_address(address)
     if stats_path is not None and not stats_path.parent.is_dir():
         raise HaraInputError(f"{stats_path}: the folder {stats_path.parent} does not exist.")
     if record_path is not None:
-        _check_record_path(record_path, force=force, live_source=natnet_host is not None)
+        _check_record_path(record_path, force=force, live_source=live_source)
     recognizer, scorer, fallback = _load_models(model_files, fallback_file)
     show = None if quiet else _status_shower()
-    name = replay_path.stem if replay_path is not None else (f"live {natnet_host}" if natnet_host else "simulated")
+    name = replay_path.stem if replay_path is not None else (f"live {natnet_host or lsl_names[0]}" if live_source
+                                                              else "simulated")
     options = {"smooth": smooth, "rate_hz": rate_hz, "anticipation_rate_hz": anticipation_rate_hz,
                "horizon_s": horizon_s, "gaze_wait_s": gaze_wait_s, "gaze_timeout_s": gaze_timeout_s,
                "view": _view_options(rerun, rerun_save, force, name)}
-    if natnet_host is None:
+    if not live_source:
         from hara.live.loop import check_model_fits
 
         recording = _session(replay_path, minutes, seed)
@@ -261,6 +273,12 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
                                       min_confidence=min_confidence, duration_s=duration_s,
                                       record_path=record_path, force=force)
             source = f"natnet {natnet_host}"
+        elif lsl_names:
+            assert scene_file is not None
+            loop, final, recorded = _run_lsl(lsl_names, scene_file, recognizer, scorer, fallback, publisher, options,
+                                             stop, show, timeout_s=connect_timeout, duration_s=duration_s,
+                                             record_path=record_path, force=force)
+            source = f"lsl {', '.join(lsl_names)}"
         else:
             from hara.live.sources import replay
 
@@ -351,6 +369,33 @@ def _run_natnet(host: str, recognizer: Recognizer, scorer: Recognizer, fallback:
         client.stop()
         if pupil is not None:
             pupil.stop()
+
+
+def _run_lsl(names: tuple[str, ...], scene_file: Path, recognizer: Recognizer, scorer: Recognizer,
+             fallback: Recognizer | None, publisher: Any, options: dict[str, Any], stop: threading.Event, show: Any, *,
+             timeout_s: float, duration_s: float | None, record_path: Path | None,
+             force: bool) -> tuple[LiveLoop, StatusMessage, dict[str, Any] | None]:
+    from hara.capture.lsl import LslGazeSource, LslMocapSource
+    from hara.scene import load_scene
+
+    scene = load_scene(scene_file)
+    clock = time.monotonic
+    mocap = LslMocapSource(names[0], scene, clock=clock, timeout_s=timeout_s)
+    gaze = None
+    try:
+        gaze = LslGazeSource(names[1], clock=clock, timeout_s=timeout_s, scene=scene) if len(names) > 1 else None
+        if mocap.channels.missing:
+            say(f"the stream {names[0]!r} carries no channels for {', '.join(mocap.channels.missing)}: untracked")
+        loop = _make_loop(recognizer, scorer, fallback, scene, publish=publisher, expects_gaze=gaze is not None,
+                          catch_up=False, clock=clock, start_time_unix=time.time(), **options)
+        final, recorded = _run_live_sources(loop, mocap, gaze, stop, show, clock=clock, duration_s=duration_s,
+                                            arrivals=None, record_path=record_path, force=force, source="lsl",
+                                            metadata={"lsl_streams": ", ".join(names), "recorded_by": "hara live"})
+        return loop, final, recorded
+    finally:
+        mocap.close()
+        if gaze is not None:
+            gaze.close()
 
 
 def _run_live_sources(loop: LiveLoop, mocap: Any, gaze: Any, stop: threading.Event, show: Any, *,
