@@ -133,7 +133,7 @@ def bad_input(capsys, *args: object) -> str:  # noqa: ANN001
 def test_bad_input_gets_one_line_and_exit_status_2(capsys, session, model_file, folder):
     recording, path = session
     model = ("--model", model_file)
-    assert "Say where frames come from: --replay SESSION.h5, --natnet HOST or --simulate" in bad_input(
+    assert "Say where frames come from: --replay SESSION.h5, --natnet HOST, --lsl NAME or --simulate" in bad_input(
         capsys, "live", *model)
     assert "Say where frames come from" in bad_input(capsys, "live", *model, "--replay", path, "--simulate")
     assert "--pupil goes with --natnet" in bad_input(capsys, "live", *model, "--replay", path, "--pupil", "127.0.0.1")
