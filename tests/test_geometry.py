@@ -565,3 +565,10 @@ def test_nan_propagation(name: str) -> None:
         elif comp is None:
             assert np.all(np.isnan(out[hit])), (k, out[hit])
         np.testing.assert_array_equal(out[~hit], ref[~hit])
+
+
+def test_cross_equals_numpy_cross_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(50, 4, 3)), rng.normal(size=(4, 3))
+    np.testing.assert_array_equal(g.cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(g.cross([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), [0.0, 0.0, 1.0])

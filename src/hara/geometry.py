@@ -63,9 +63,22 @@ def _as_float(x: npt.ArrayLike) -> FloatArray:
 
 def _normalize(v: FloatArray) -> FloatArray:
     """Scale vectors along the last axis to unit length (zero -> NaN)."""
+    length = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm's sum, without its overhead
     with np.errstate(invalid="ignore", divide="ignore"):
-        out: FloatArray = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        out: FloatArray = v / length
     return out
+
+
+def cross(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+    """Cross products of 3-vectors along the last axis, broadcast, shape (..., 3).
+
+    The same as ``np.cross`` for 3-vectors, at a fraction of its overhead on small arrays
+    (the anticipation samplers call it many times per step).
+    """
+    a_, b_ = _as_float(a), _as_float(b)
+    ax, ay, az = a_[..., 0], a_[..., 1], a_[..., 2]
+    bx, by, bz = b_[..., 0], b_[..., 1], b_[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
 def _canonical(q: FloatArray) -> FloatArray:
@@ -183,10 +196,12 @@ def rotate_vectors(q: npt.ArrayLike, v: npt.ArrayLike) -> FloatArray:
     """
     qn = _normalize(_as_float(q))
     vv = _as_float(v)
-    u, w = qn[..., :3], qn[..., 3:4]
-    t = 2.0 * np.cross(u, vv)
-    out: FloatArray = vv + w * t + np.cross(u, t)
-    return out
+    x, y, z, w = qn[..., 0], qn[..., 1], qn[..., 2], qn[..., 3]
+    vx, vy, vz = vv[..., 0], vv[..., 1], vv[..., 2]
+    # v + w t + u x t with t = 2 u x v, written out per component (u = the vector part).
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.stack([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)], axis=-1)
 
 
 def compose_quaternions(q_a: npt.ArrayLike, q_b: npt.ArrayLike) -> FloatArray:
@@ -207,7 +222,7 @@ def compose_quaternions(q_a: npt.ArrayLike, q_b: npt.ArrayLike) -> FloatArray:
     va, wa = a[..., :3], a[..., 3:4]
     vb, wb = b[..., :3], b[..., 3:4]
     w = wa * wb - np.sum(va * vb, axis=-1, keepdims=True)
-    v = wa * vb + wb * va + np.cross(va, vb)
+    v = wa * vb + wb * va + cross(va, vb)
     return _normalize(np.concatenate([v, w], axis=-1))
 
 
@@ -592,7 +607,7 @@ def angles_between_normals(q_a: npt.ArrayLike, q_b: npt.ArrayLike) -> FloatArray
     """
     na, nb = top_normals(q_a), top_normals(q_b)
     out: FloatArray = np.arctan2(
-        np.linalg.norm(np.cross(na, nb), axis=-1), np.sum(na * nb, axis=-1)
+        np.linalg.norm(cross(na, nb), axis=-1), np.sum(na * nb, axis=-1)
     )
     return out
 

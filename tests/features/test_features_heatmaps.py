@@ -111,3 +111,31 @@ def test_bad_heatmap_arguments_are_refused():
         object_heatmap(pose, size, [0, 0])
     with pytest.raises(HaraInputError, match="The heatmap's plane_xy must be 2 numbers"):
         plane_heatmap(pose, size, [0, 0, 0])
+
+
+def test_box_cells_give_the_single_box_heatmaps_of_many_boxes_at_once() -> None:
+    from hara.features.heatmaps import box_cells
+
+    rng = np.random.default_rng(3)
+    quaternions = rng.normal(size=(3, 4))
+    poses = np.concatenate([rng.normal(size=(3, 3)), quaternions / np.linalg.norm(quaternions, axis=1)[:, None]], 1)
+    sizes = np.array([[0.3, 0.2, 0.1], [0.08, 0.08, 0.12], [1.2, 0.6, 0.04]])
+    hands = rng.normal(size=(2, 3))
+    cells = box_cells(poses, sizes, faces=("+x", "-x", "+y", "-y"))
+    values = cells.values(hands)
+    for b in range(3):
+        block = slice(cells.starts[b], cells.starts[b + 1])
+        assert np.all(cells.owner[block] == b)
+        for h in range(2):
+            one = object_heatmap(poses[b], sizes[b], hands[h], faces=("+x", "-x", "+y", "-y"))
+            np.testing.assert_array_equal(cells.centres[block], one.centres)
+            np.testing.assert_array_equal(cells.normals[block], one.normals)
+            np.testing.assert_array_equal(values[h, block], one.values)
+    tops = box_cells(poses, sizes, faces=("top",))
+    point = np.array([0.1, -0.2, 0.5])
+    xy = plane_coordinates(poses, sizes, point)
+    flat = tops.plane_values(xy)
+    for b in range(3):
+        one = plane_heatmap(poses[b], sizes[b], plane_coordinates(poses[b], sizes[b], point))
+        np.testing.assert_array_equal(flat[tops.starts[b]:tops.starts[b + 1]], one.values)
+    assert box_cells(np.zeros((0, 7)), np.zeros((0, 3))).centres.shape == (0, 3)

@@ -49,8 +49,8 @@ from numpy.typing import NDArray
 
 from hara import geometry
 from hara.anticipation.state import Candidate, SceneState, lid_angle
-from hara.anticipation.trajectories import Trajectories, cubic_bezier
-from hara.features.heatmaps import object_heatmap, plane_coordinates, plane_heatmap
+from hara.anticipation.trajectories import MOVES, Trajectories, cubic_bezier
+from hara.features.heatmaps import box_cells, plane_coordinates, plane_heatmap
 from hara.geometry import rest_height
 
 FloatArray = NDArray[np.float64]
@@ -165,10 +165,10 @@ def heading(q: npt.ArrayLike) -> FloatArray:
 def rotation_between(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     """The smallest rotations taking unit vectors ``a`` onto ``b``, quaternions (..., 4)."""
     a_, b_ = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    axis = np.cross(a_, b_)
+    axis = geometry.cross(a_, b_)
     sine = np.linalg.norm(axis, axis=-1)
     cosine = np.sum(a_ * b_, axis=-1)
-    fallback = np.cross(a_, np.where(np.abs(a_[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
+    fallback = geometry.cross(a_, np.where(np.abs(a_[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
     axis = np.where(sine[..., None] > 1e-9, axis, fallback)
     axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     return geometry.axis_angle_quaternions(axis, np.arctan2(sine, cosine))
@@ -185,13 +185,16 @@ def horizontal_direction(frm: npt.ArrayLike, to: npt.ArrayLike, fallback: npt.Ar
 
 def _spline_poses(state: SceneState, start: FloatArray, before: FloatArray, ends: FloatArray, normals: FloatArray,
                   end_orientations: FloatArray, s: FloatArray, config: SamplerConfig) -> FloatArray:
-    """Poses (K, F, 7) along the thesis's Bezier curves with linearly interpolated orientation."""
+    """Poses (K, F, 7) along the thesis's Bezier curves with linearly interpolated orientation.
+
+    ``start`` and ``before`` are one pose (7,) for all K curves or one each (K, 7).
+    """
     count = ends.shape[0]
-    p0 = np.broadcast_to(start[:3], (count, 3))
-    p1 = p0 + (start[:3] - before[:3])
+    p0 = np.broadcast_to(start[..., :3], (count, 3))
+    p1 = p0 + (start[..., :3] - before[..., :3])
     p2 = ends + config.bezier_normal_m * normals
     points = cubic_bezier(p0, p1, p2, ends, s)
-    q0 = np.broadcast_to(start[3:], (count, s.size, 4))
+    q0 = np.broadcast_to(start[..., None, 3:], (count, s.size, 4))
     q1 = np.broadcast_to(end_orientations[:, None, :], (count, s.size, 4))
     orientations = geometry.slerp_quaternions(q0, q1, np.broadcast_to(s, (count, s.size)))
     return np.concatenate([points, orientations], axis=-1)
@@ -220,30 +223,30 @@ def sample_reaching(state: SceneState, rng: np.random.Generator, times_s: FloatA
                     config: SamplerConfig) -> Trajectories:
     """Reaching: the hand towards the side of a movable object."""
     scene = state.scene
-    cells: list[tuple[FloatArray, FloatArray, FloatArray, int, int]] = []
-    for obj in scene.with_properties("movable"):
-        if not _tracked(state.objects[obj]):
-            continue
-        for hand in state.hands:
-            heat = object_heatmap(state.objects[obj], scene.sizes[obj], state.joints[hand, :3], faces=SIDE_FACES)
-            cells.append((heat.centres, heat.normals, heat.values, obj, hand))
-    if not cells:
+    objects = np.array([obj for obj in scene.with_properties("movable") if _tracked(state.objects[obj])],
+                       dtype=np.int64)
+    hands = np.array(state.hands, dtype=np.int64)
+    if objects.size == 0 or hands.size == 0:
         return Trajectories.empty(times_s)
-    centres = np.concatenate([c[0] for c in cells])
-    normals = np.concatenate([c[1] for c in cells])
-    values = np.concatenate([c[2] for c in cells])
-    owners = np.concatenate([np.full((c[2].size, 2), (c[3], c[4])) for c in cells])
-    picked = importance_sample(values, config.samples_per_activity, rng)
-    s = curve_parameter(times_s, horizon_s)
-    parts = []
-    for k in picked:
-        obj, hand = int(owners[k, 0]), int(owners[k, 1])
-        end = centres[k] + config.reach_offset_m * normals[k]
-        start = state.joints[hand]
-        poses = _spline_poses(state, start, state.joints_before[hand], end[None], normals[k][None],
-                              start[3:][None], s, config)
-        parts.append(Trajectories.of("reaching", "hand", obj, hand, times_s, poses))
-    return Trajectories.concat(parts, times_s)
+    cells = box_cells(state.objects[objects], scene.sizes[objects], faces=SIDE_FACES)
+    values = cells.values(state.joints[hands, :3])  # (hands, cells)
+    # The candidates in the order object, hand, cell: the rejection sampling draws among them by position.
+    order = [(h, c) for b in range(objects.size) for h in range(hands.size)
+             for c in [np.arange(cells.starts[b], cells.starts[b + 1])]]
+    hand_rows = np.concatenate([np.full(c.size, h) for h, c in order])
+    cell_rows = np.concatenate([c for _, c in order])
+    picked = importance_sample(values[hand_rows, cell_rows], config.samples_per_activity, rng)
+    if picked.size == 0:
+        return Trajectories.empty(times_s)
+    cell, hand = cell_rows[picked], hands[hand_rows[picked]]
+    ends = cells.centres[cell] + config.reach_offset_m * cells.normals[cell]
+    starts = state.joints[hand]
+    poses = _spline_poses(state, starts, state.joints_before[hand], ends, cells.normals[cell], starts[:, 3:],
+                          curve_parameter(times_s, horizon_s), config)
+    count = picked.size
+    return Trajectories(("reaching",) * count, np.full(count, MOVES.index("hand"), dtype=np.int64),
+                        objects[cells.owner[cell]], hand.astype(np.int64), np.asarray(times_s, dtype=np.float64),
+                        poses)
 
 
 def sample_placing(state: SceneState, candidate: Candidate, rng: np.random.Generator, times_s: FloatArray,
@@ -251,17 +254,14 @@ def sample_placing(state: SceneState, candidate: Candidate, rng: np.random.Gener
     """Placing: the held object onto the top of another plane object, in its canonical orientation."""
     scene, obj = state.scene, candidate.object_index
     pose = state.objects[obj]
-    cells: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-    for plane in scene.with_properties("plane"):
-        if plane == obj or not _tracked(state.objects[plane]):
-            continue
-        xy = plane_coordinates(state.objects[plane], scene.sizes[plane], pose[:3])
-        heat = plane_heatmap(state.objects[plane], scene.sizes[plane], xy)
-        cells.append((heat.centres, heat.normals, heat.values))
-    if not cells:
+    planes = np.array([plane for plane in scene.with_properties("plane")
+                       if plane != obj and _tracked(state.objects[plane])], dtype=np.int64)
+    if planes.size == 0:
         return Trajectories.empty(times_s)
-    centres, normals, values = (np.concatenate([c[i] for c in cells]) for i in range(3))
-    picked = importance_sample(values, config.samples_per_activity, rng)
+    cells = box_cells(state.objects[planes], scene.sizes[planes], faces=("top",))
+    xy = plane_coordinates(state.objects[planes], scene.sizes[planes], pose[:3])
+    centres, normals = cells.centres, cells.normals
+    picked = importance_sample(cells.plane_values(xy), config.samples_per_activity, rng)
     if picked.size == 0:
         return Trajectories.empty(times_s)
     orientation = _upright(pose[3:], on_side=scene.objects[obj].has("scrubber"))
@@ -295,7 +295,7 @@ def sample_drinking(state: SceneState, candidate: Candidate, rng: np.random.Gene
     count = config.samples_per_activity
     ends = mouth + rng.normal(0.0, config.drink_position_std_m, size=(count, 3))
     angles = np.radians(rng.normal(config.drink_tilt_deg, config.drink_tilt_std_deg, size=count))
-    axes = np.broadcast_to(np.cross(UP, -forward), (count, 3))
+    axes = np.broadcast_to(geometry.cross(UP, -forward), (count, 3))
     poses = _tilted(state, obj, ends, axes, angles, times_s, horizon_s, config)
     return Trajectories.of("drinking", "object", obj, candidate.hand, times_s, poses)
 
@@ -326,7 +326,7 @@ def sample_pouring(state: SceneState, candidate: Candidate, rng: np.random.Gener
     ends = above + rng.normal(size=(picked.size, 3)) * np.stack([spread, spread, 0.2 * spread], axis=-1)
     toward = horizontal_direction(state.objects[obj, :3], state.objects[picked, :3], [1.0, 0.0, 0.0])
     angles = np.radians(rng.normal(config.pour_tilt_deg, config.pour_tilt_std_deg, size=picked.size))
-    poses = _tilted(state, obj, ends, np.cross(UP, toward), angles, times_s, horizon_s, config)
+    poses = _tilted(state, obj, ends, geometry.cross(UP, toward), angles, times_s, horizon_s, config)
     return Trajectories.of("pouring", "object", obj, candidate.hand, times_s, poses)
 
 

@@ -299,6 +299,66 @@ def plane_heatmap(
                     _occluder_arrays(occluder_poses, occluder_sizes))
 
 
+@dataclass(frozen=True)
+class BoxCells:
+    """The cells of chosen faces of several boxes, in world coordinates (for many maps at once).
+
+    Attributes
+    ----------
+    centres, normals : ndarray, shape (C, 3)
+        Cell centres (m) and outward unit face normals, box after box.
+    face_uv : ndarray, shape (C, 2)
+        Cell centres in their face's 2-D coordinates (for the top face: plane coordinates), m.
+    owner : ndarray of int64, shape (C,)
+        The box (row of the poses given) of each cell.
+    starts : ndarray of int64, shape (B + 1,)
+        Box ``b``'s cells are ``starts[b]:starts[b + 1]``.
+    """
+
+    centres: FloatArray
+    normals: FloatArray
+    face_uv: FloatArray
+    owner: NDArray[np.int64]
+    starts: NDArray[np.int64]
+
+    def values(self, points: npt.ArrayLike) -> FloatArray:
+        """The heatmap value of every cell for every point, shape (P, C): as :func:`object_heatmap`."""
+        targets = np.asarray(points, dtype=np.float64).reshape(-1, 1, 3)
+        return _values(np.linalg.norm(self.centres[None] - targets, axis=-1))
+
+    def plane_values(self, plane_xy: npt.ArrayLike) -> FloatArray:
+        """Top-face cells' values for one point's plane coordinates in each box (B, 2), shape (C,).
+
+        As :func:`plane_heatmap` of box ``b`` and ``plane_xy[b]``.
+        """
+        xy = np.asarray(plane_xy, dtype=np.float64).reshape(-1, 2)
+        return _values(np.linalg.norm(self.face_uv - xy[self.owner], axis=-1))
+
+
+def box_cells(poses: npt.ArrayLike, sizes: npt.ArrayLike, *, faces: tuple[str, ...] = FACES,
+              cell_size_m: float = HEATMAP_CELL_M) -> BoxCells:
+    """The cells of ``faces`` of boxes (B, 7) of sizes (B, 3), in one vectorized transform.
+
+    Box ``b``'s cells, normals and :meth:`BoxCells.values` for a point are those of
+    ``object_heatmap(poses[b], sizes[b], point, faces=faces)`` (without occlusion).
+    """
+    box_poses = np.asarray(poses, dtype=np.float64).reshape(-1, 7)
+    box_sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 3)
+    faces, cell_m = _check_faces(faces), _check_cell(cell_size_m)
+    grids = [_face_grid((float(x), float(y), float(z)), faces, cell_m) for x, y, z in box_sizes]
+    counts = np.array([g.local_centres.shape[0] for g in grids], dtype=np.int64)
+    owner = np.repeat(np.arange(len(grids), dtype=np.int64), counts)
+    if not grids:
+        empty = np.zeros((0, 3))
+        return BoxCells(empty, empty.copy(), np.zeros((0, 2)), owner, np.zeros(1, dtype=np.int64))
+    local = np.concatenate([g.local_centres for g in grids])
+    local_normals = np.concatenate([g.local_normals for g in grids])
+    centres = geometry.transform_points(box_poses[owner], local)
+    normals = geometry.rotate_vectors(box_poses[owner, 3:7], local_normals)
+    uv = np.concatenate([g.face_uv for g in grids])
+    return BoxCells(centres, normals, uv, owner, np.concatenate([[0], np.cumsum(counts)]))
+
+
 def plane_coordinates(plane_pose: npt.ArrayLike, plane_size: npt.ArrayLike, points: npt.ArrayLike) -> FloatArray:
     """World points in a plane's 2-D top-face coordinates, shape (..., 2), metres."""
     out: FloatArray = geometry.points_in_plane_frames(points, plane_pose, plane_size)[..., :2]

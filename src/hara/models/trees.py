@@ -29,6 +29,71 @@ _NODE_ARRAYS = ("feature", "threshold", "missing_left", "left", "right", "is_lea
 _TREE_ARRAYS = ("roots", "tree_class", "baseline")
 #: Samples walked together: bounds the (samples x trees) index arrays.
 _BLOCK_SAMPLES = 2048
+#: Steps every walk takes before the finished ones are dropped (see :meth:`TreeWalk._leaves`).
+_STEPS_PER_ROUND = 3
+
+
+class TreeWalk:
+    """All trees of a model compiled for walking every (sample, tree) pair at once.
+
+    Leaves point to themselves with an infinite threshold, so walks step on without checking
+    which are done until the end of a round; a node's two children lie side by side in one
+    table, so a step is a few gathers over the node indices of all walks.
+    """
+
+    def __init__(self, nodes: dict[str, NDArray[Any]], roots: IntArray, tree_class: IntArray,
+                 baseline: FloatArray) -> None:
+        is_leaf = np.asarray(nodes["is_leaf"], dtype=bool)
+        index = np.arange(is_leaf.size, dtype=np.intp)
+        self.feature = np.where(is_leaf, 0, nodes["feature"]).astype(np.intp)
+        self.threshold = np.where(is_leaf, np.inf, nodes["threshold"]).astype(np.float64)
+        self.missing_left = np.asarray(nodes["missing_left"], dtype=bool) & ~is_leaf
+        self.children = np.stack([np.where(is_leaf, index, nodes["left"]),
+                                  np.where(is_leaf, index, nodes["right"])], axis=1).astype(np.intp).reshape(-1)
+        self.leaf_value = np.asarray(nodes["value"], dtype=np.float64)
+        self.is_leaf = is_leaf
+        self.roots = np.asarray(roots, dtype=np.intp)
+        self.baseline = np.asarray(baseline, dtype=np.float64)
+        # Sum tree outputs class by class: a (trees, classes) one-hot matrix.
+        self.membership = np.zeros((self.roots.size, self.baseline.size))
+        self.membership[np.arange(self.roots.size), tree_class] = 1.0
+
+    def __call__(self, x: npt.ArrayLike) -> FloatArray:
+        """Summed leaf values per class of samples ``x`` (S, D), shape (S, K)."""
+        values = np.asarray(x, dtype=np.float64)
+        out = np.empty((values.shape[0], self.baseline.size))
+        for start in range(0, values.shape[0], _BLOCK_SAMPLES):
+            block = np.ascontiguousarray(values[start:start + _BLOCK_SAMPLES])
+            out[start:start + block.shape[0]] = self.leaf_value[self._leaves(block)] @ self.membership
+        out += self.baseline
+        return out
+
+    def _leaves(self, block: FloatArray) -> NDArray[np.intp]:
+        """The leaf each (sample, tree) walk ends at, shape (S, T).
+
+        Walks take :data:`_STEPS_PER_ROUND` steps at a time; after each round the walks that
+        reached their leaf leave the arrays, so the work follows the mean depth (about 5 on
+        the demo's trees), not the deepest tree's (over 20).
+        """
+        flat = block.reshape(-1)
+        trees = self.roots.size
+        node = np.tile(self.roots, block.shape[0])
+        offset = np.repeat(np.arange(block.shape[0], dtype=np.intp) * block.shape[1], trees)
+        where = np.arange(node.size, dtype=np.intp)
+        leaves = np.empty(node.size, dtype=np.intp)
+        missing = bool(np.isnan(flat).any())
+        while node.size:
+            for _ in range(_STEPS_PER_ROUND):
+                x_value = flat[offset + self.feature[node]]
+                go_right = ~(x_value <= self.threshold[node])  # NaN goes right unless the node sends it left
+                if missing:
+                    go_right &= ~(np.isnan(x_value) & self.missing_left[node])
+                node = self.children[2 * node + go_right]
+            done = self.is_leaf[node]
+            leaves[where[done]] = node[done]
+            walking = ~done
+            node, offset, where = node[walking], offset[walking], where[walking]
+        return leaves.reshape(block.shape[0], trees)
 
 
 def tree_raw_predictions(
@@ -39,30 +104,7 @@ def tree_raw_predictions(
     A sample goes left where its feature value is ``<=`` the node's threshold, and where it
     is NaN when the node says so; as scikit-learn's predictor for numeric features.
     """
-    values = np.asarray(x, dtype=np.float64)
-    feature, threshold = nodes["feature"], nodes["threshold"]
-    missing_left, left, right = nodes["missing_left"], nodes["left"], nodes["right"]
-    is_leaf, leaf_value = nodes["is_leaf"], nodes["value"]
-    classes = baseline.size
-    # Sum tree outputs class by class: a (trees, classes) one-hot matrix.
-    membership = np.zeros((roots.size, classes))
-    membership[np.arange(roots.size), tree_class] = 1.0
-    out = np.empty((values.shape[0], classes))
-    for start in range(0, values.shape[0], _BLOCK_SAMPLES):
-        block = values[start:start + _BLOCK_SAMPLES]
-        rows = np.arange(block.shape[0])[:, None]
-        node = np.broadcast_to(roots, (block.shape[0], roots.size)).copy()
-        active = ~is_leaf[node]
-        while active.any():
-            sample, tree = np.nonzero(active)
-            current = node[sample, tree]
-            x_value = block[rows[sample, 0], feature[current]]
-            go_left = np.where(np.isnan(x_value), missing_left[current], x_value <= threshold[current])
-            node[sample, tree] = np.where(go_left, left[current], right[current])
-            active[sample, tree] = ~is_leaf[node[sample, tree]]
-        out[start:start + block.shape[0]] = leaf_value[node] @ membership
-    out += baseline
-    return out
+    return TreeWalk(nodes, roots, tree_class, baseline)(x)
 
 
 def _softmax(raw: FloatArray) -> FloatArray:
@@ -189,11 +231,12 @@ class HgbRecognizer(Recognizer):
                 and not np.any(np.isnan(nodes["threshold"][inner]))):
             raise HaraInputError(f"{source}: the trees hold NaN or infinite values.")
         self._nodes, self._roots, self._tree_class, self._baseline = nodes, roots, tree_class, baseline
+        self._walk = TreeWalk(nodes, roots, tree_class, baseline)
         self.n_trees_ = int(roots.size)
 
     def _scores(self, inputs: ModelInputs) -> FloatArray:
         assert isinstance(inputs, SvmFeatures)
-        raw = tree_raw_predictions(inputs.as_float32().values, self._nodes, self._roots, self._tree_class, self._baseline)
+        raw = self._walk(inputs.as_float32().values)
         if self.classes_.size == 2:  # one tree per iteration: the log-odds of the second class
             positive = 1.0 / (1.0 + np.exp(-raw[:, 1]))
             return np.stack([1.0 - positive, positive], axis=1)
