@@ -586,3 +586,39 @@ def _read_labels(root: h5py.File, path: Path) -> Segments | None:
         return Segments(bounds_node[:].astype(np.float64), ids_node[:].astype(np.int64), vocabulary)
     except HaraInputError as exc:
         raise HaraInputError(f"{path}: the stored labels are invalid ({exc}).") from exc
+
+
+def write_metadata(path: str | Path, metadata: Mapping[str, str]) -> None:
+    """Replace the free metadata (actor, take, ...) of an existing recording file, atomically.
+
+    Done as :func:`write_labels` does: a copy beside the file gets the new ``metadata_json``
+    attribute, is flushed to disk and renamed over the file.
+
+    Raises
+    ------
+    HaraInputError
+        When a key or value is not text (or a key is empty), the file is missing or not a
+        readable hara recording, or its folder is not writable.
+    """
+    path = Path(path)
+    for key, value in metadata.items():
+        if not isinstance(key, str) or not key or not isinstance(value, str):
+            raise HaraInputError(f"{path}: metadata takes non-empty text keys and text values. "
+                                 f"Got {key!r}: {value!r} instead.")
+    with _reading(path) as root:
+        _check_layout(root, path)
+    _remove_stale_copies(path)
+    temporary = path.with_name(f".{path.name}.labels-{os.getpid()}.tmp")  # the name _remove_stale_copies knows
+    try:
+        shutil.copyfile(path, temporary)
+        shutil.copymode(path, temporary)
+        with h5py.File(temporary, "r+") as root:
+            root.attrs["metadata_json"] = json.dumps(dict(metadata), sort_keys=True)
+        with temporary.open("rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except OSError as exc:
+        raise HaraInputError(f"{path}: cannot store the metadata ({exc}).") from exc
+    finally:
+        temporary.unlink(missing_ok=True)
+    _fsync_folder(path.parent)
