@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 
 import numpy as np
@@ -135,3 +136,6 @@ def test_demo_writes_results_and_report(capsys, tmp_path):
         assert entry["latency_ms"]["p50"] <= entry["latency_ms"]["p95"] <= entry["latency_ms"]["p99"]
     assert "Anticipation 1 s ahead" in out and "| direct hgb |" in out
     assert "anticipation.md" in report and (out_dir / "anticipation_confusion_svm.png").exists()
+    # It ends with a few seconds of a demo session replayed live over 127.0.0.1, and their latency line.
+    assert re.search(r"^live replay of \S+\.h5 at 5x through tcp://127\.0\.0\.1:\d+ \(svm\): \d+ recognition "
+                     r"messages in [\d.]+ s .* latency p50 [\d.]+ ms, p99 [\d.]+ ms$", out.strip(), re.M)

@@ -316,5 +316,20 @@ def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None,
         click.echo("\nAnticipation 1 s ahead (thesis Table 6.2; per-class F1 in anticipation.md):")
         click.echo(outcome.anticipation_table())
     click.echo(f"\nwrote {out_dir / 'results.json'} and {out_dir / 'report.md'} ({outcome.elapsed_s:.0f} s)")
+    _demo_live_replay(outcome, out_dir / "seed_1")
     if json_out is not None:
         write_json(json_out, outcome.results)
+
+
+def _demo_live_replay(outcome: Any, sessions: Path) -> None:
+    """The demo's last step: a few seconds of a demo session replayed live (hgb where trained) and its latency line."""
+    from hara.live.trial import live_trial
+    from hara.recording_file import read_recording
+
+    files = sorted(sessions.glob("*.h5"))
+    if not files or not outcome.first_models:
+        return
+    models = outcome.first_models
+    model = models.get("hgb") or next(iter(models.values()))
+    trial = live_trial(model, read_recording(files[-1]), speed=5.0, duration_s=3.0, session=files[-1].name)
+    click.echo(trial.line())

@@ -28,7 +28,7 @@ from hara.evaluation.anticipation import AnticipationEvaluation
 from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
 from hara.evaluation.evaluate import Evaluation, evaluate
 from hara.evaluation.report import write_evaluation_report
-from hara.models.base import create
+from hara.models.base import Recognizer, create
 from hara.recognition import smoother_for
 from hara.sim import simulated_dataset
 
@@ -53,12 +53,15 @@ class DemoOutcome:
     elapsed_s : float
     first_anticipation : list of AnticipationEvaluation
         The anticipation rows of the first seed (empty when anticipation was skipped).
+    first_models : dict of str to Recognizer
+        The models trained on the first seed, by name (what the live replay at the end runs).
     """
 
     results: dict[str, Any]
     first_seed: list[Evaluation]
     elapsed_s: float
     first_anticipation: list[AnticipationEvaluation] = field(default_factory=list)
+    first_models: dict[str, Recognizer] = field(default_factory=dict)
 
     def anticipation_table(self) -> str:
         """Top-3 accuracy and top-1 macro F1 (mean ± std over seeds when several), latency, Markdown."""
@@ -182,6 +185,7 @@ def run_demo(
     first_seed: list[Evaluation] = []
     first_anticipation: list[AnticipationEvaluation] = []
     first_validation = first_split = None
+    first_models: dict[str, Recognizer] = {}
 
     def report(message: str, done: int) -> None:
         if progress is not None:
@@ -214,6 +218,7 @@ def run_demo(
         if k == 0:
             first_seed, first_validation, first_anticipation, first_split = (
                 evaluations, split.validation, rows, split)
+            first_models = {model.name: model for model in fitted}
     report("writing the report", total)
     recognition = {name: (per_seed[0]["recognition"][name] if seeds == 1
                           else _mean_entry([s["recognition"][name] for s in per_seed])) for name in models}
@@ -233,7 +238,7 @@ def run_demo(
         "elapsed_s": elapsed,
     }
     outcome = DemoOutcome(results=results, first_seed=first_seed, elapsed_s=elapsed,
-                          first_anticipation=first_anticipation)
+                          first_anticipation=first_anticipation, first_models=first_models)
     assert first_validation is not None
     preamble = (f"Simulated {minutes:g} minutes in {sessions} sessions per seed (seeds {results['seeds']}); "
                 "the first 80 % of each session (leading and trailing null dropped) trains, the last 20 % "
