@@ -6,11 +6,13 @@
 Without a display Qt runs offscreen (the 2D scene view); under Xvfb the 3D view renders with
 Mesa's software OpenGL. Measured:
 
-1. opening a --minutes session (432,000 frames for 60 min; simulated once into --cache) to a
-   usable, painted window (goal <= 3 s), and the session file read on its own;
+1. opening a --minutes session (432,000 frames for 60 min; simulated once into --cache) from a
+   cold page cache (``posix_fadvise(POSIX_FADV_DONTNEED)`` on the file before each run; no root
+   needed) to a usable, painted window (goal <= 3 s), then to its frames read (on a thread) and
+   shown, with the longest pause of the event loop meanwhile; and the session file read on its own;
 2. redraws per second while scrubbing: the position moves 0.1 s at a time and each step waits until
-   Qt has painted what changed and the 3D frame is on the screen (goal >= 30); and the same with
-   every widget of the window repainted at each step;
+   Qt has painted what changed and the 3D frame is on the screen (goal >= 30), with the CPU time
+   per redraw; and the same with every widget of the window repainted at each step;
 3. one edit on 2,000 segments (split, relabel, merge, move, delete, undo; goal <= 10 ms);
 4. saving the labels into the 60-minute session file (the atomic copy-and-rename of write_labels);
 5. the edits needed to label a held-out simulated session, scripted through the window's own
@@ -32,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PySide6 import QtCore
 
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
@@ -69,51 +72,131 @@ def long_session(cache: Path, minutes: float) -> Path:
     return path
 
 
-def bench_open_and_scrub(app, path: Path, view: str) -> dict[str, float | str]:  # noqa: ANN001
-    from PySide6 import QtCore
+def drop_from_page_cache(path: Path) -> None:
+    """Make the next read of ``path`` come from the disk: ``posix_fadvise(DONTNEED)`` on the whole file (no root needed).
 
-    from hara.labeltool.window import LabelWindow
+    The kernel drops only clean pages, so the file is synced first; its pages of other processes go too.
+    """
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+        os.posix_fadvise(descriptor, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(descriptor)
+
+
+def scene_swaps(window) -> list[int]:  # noqa: ANN001
+    """A counter of the frames the 3D view has put on the screen (stays 0 for the 2D view)."""
+    from hara.labeltool.scene_view import SceneView3D
+
+    swapped = [0]
+    if isinstance(window.scene_view, SceneView3D):  # the OpenGL view draws in a window of its own
+        window.scene_view.view.frameSwapped.connect(lambda: swapped.__setitem__(0, swapped[0] + 1))
+    return swapped
+
+
+def bench_read(path: Path, runs: int) -> dict[str, float]:
+    """The session file read on its own (read_recording), from the disk and from the page cache."""
     from hara.recording_file import read_recording
 
-    started = time.perf_counter()
-    recording = read_recording(path)
-    read_s = time.perf_counter() - started
-    frames = len(recording)
-    del recording
-    started = time.perf_counter()
+    cold, warm = [], []
+    for _ in range(runs):
+        drop_from_page_cache(path)
+        started = time.perf_counter()
+        frames = len(read_recording(path))
+        cold.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        read_recording(path)
+        warm.append(time.perf_counter() - started)
+    return {"frames": frames, "read_cold_s": statistics.median(cold), "read_warm_s": statistics.median(warm),
+            "read_cold_max_s": max(cold)}
+
+
+def bench_open(app, path: Path, view: str, runs: int) -> dict[str, float]:  # noqa: ANN001
+    """Open the window on ``path`` from a cold page cache, ``runs`` times.
+
+    Usable: the window is shown and painted with the overview, the detail strip and the labels,
+    and takes edits (the frames are being read on a thread). Frames: the frames are read, the
+    scene view made and its first frame painted. Meanwhile the event loop keeps turning; its
+    longest pause is how long the window could not answer a key while the frames were read.
+    """
+    from hara.labeltool.window import LabelWindow
+
+    usable, loaded, stalls, taking = [], [], [], []
+    for _ in range(runs):
+        drop_from_page_cache(path)
+        started = time.perf_counter()
+        window = LabelWindow([path], view=view, journal_policy="discard", ask_on_close=False, autosave=False)
+        window.resize(1600, 1000)
+        window.show()
+        window.repaint()
+        settle(app)
+        usable.append(time.perf_counter() - started)
+        pauses, last = [0.0], time.perf_counter()
+        while not window.frames_loaded:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 10)
+            now = time.perf_counter()
+            pauses.append(now - last)
+            last = now
+            time.sleep(0.002)  # an idle event loop: the reading thread has the GIL when it wants it
+        taking.append(pauses.pop())  # the turn that took the frames: the scene view made and drawn
+        stalls.append(max(pauses))
+        swapped = scene_swaps(window)
+        window.redraw()
+        window.repaint()
+        settle(app)
+        deadline = time.perf_counter() + 2.0
+        while swapped[0] == 0 and window.scene_kind == "3d" and time.perf_counter() < deadline:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 5)
+        loaded.append(time.perf_counter() - started)
+        kind = window.scene_kind
+        close(app, window)
+    return {"usable_s": statistics.median(usable), "usable_max_s": max(usable), "loaded_s": statistics.median(loaded),
+            "loaded_max_s": max(loaded), "stall_ms": 1000 * max(stalls),
+            "taking_ms": 1000 * statistics.median(taking), "view": kind}
+
+
+def bench_scrub(app, path: Path, view: str, rounds: int, steps: int = 300) -> dict[str, list[float] | str]:  # noqa: ANN001
+    """Redraws per second while the position moves 0.1 s at a time, ``rounds`` times.
+
+    Each step waits until Qt has painted what changed and, in 3D, the step's frame is on the
+    screen. CPU: milliseconds of this process's CPU time per step (the software OpenGL
+    rasterizes in it), less sensitive to the other work of a shared machine than the rate.
+    """
+    from hara.labeltool.window import LabelWindow
+
     window = LabelWindow([path], view=view, journal_policy="discard", ask_on_close=False, autosave=False)
+    window.wait_for_frames()
     window.resize(1600, 1000)
     window.show()
     window.repaint()
-    settle(app)
-    open_s = time.perf_counter() - started
     settle(app, 300)
-    from hara.labeltool.scene_view import SceneView3D
-
-    scene = window.scene_view
-    swapped = [0]
-    if isinstance(scene, SceneView3D):  # the OpenGL view draws in a window of its own
-        scene.view.frameSwapped.connect(lambda: swapped.__setitem__(0, swapped[0] + 1))
+    swapped = scene_swaps(window)
     middle = window.session.start_s + min(600.0, 0.5 * (window.session.end_s - window.session.start_s))
-    rates = {}
-    for whole in (False, True):
-        times = middle + 0.1 * np.arange(300) + (40.0 if whole else 0.0)
-        started = time.perf_counter()
-        for t in times:
-            before = swapped[0]
-            window.seek(float(t))
+    rates: dict[str, list[float]] = {"scrub": [], "scrub_cpu_ms": [], "whole": []}
+    for rounds_done in range(rounds):
+        for whole in (False, True):
+            times = middle + 0.1 * np.arange(steps) + 40.0 * (2 * rounds_done + whole)
+            started, cpu = time.perf_counter(), time.process_time()
+            for t in times:
+                before = swapped[0]
+                window.seek(float(t))
+                if whole:
+                    window.repaint()  # every widget, synchronously, changed or not
+                app.processEvents()  # Qt paints what changed
+                if window.scene_kind == "3d":  # and the 3D frame of this step reaches the screen
+                    deadline = time.perf_counter() + 1.0
+                    while swapped[0] == before and time.perf_counter() < deadline:
+                        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 5)
+            elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu
             if whole:
-                window.repaint()  # every widget, synchronously, changed or not
-            app.processEvents()  # Qt paints what changed
-            if isinstance(scene, SceneView3D):  # and the 3D frame of this step reaches the screen
-                deadline = time.perf_counter() + 1.0
-                while swapped[0] == before and time.perf_counter() < deadline:
-                    app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 5)
-        rates[whole] = times.size / (time.perf_counter() - started)
-    kind = scene.kind if scene is not None else "none"
+                rates["whole"].append(times.size / elapsed)
+            else:
+                rates["scrub"].append(times.size / elapsed)
+                rates["scrub_cpu_ms"].append(1000 * cpu / times.size)
+    kind = window.scene_kind
     close(app, window)
-    return {"frames": frames, "read_s": read_s, "open_s": open_s, "scrub_hz": rates[False],
-            "scrub_whole_hz": rates[True], "view": kind}
+    return rates | {"view": kind}
 
 
 def bench_edits(count: int = 2000, rounds: int = 300) -> dict[str, float]:
@@ -238,6 +321,7 @@ def bench_edit_counts(app, cache: Path, tolerances_s: list[float]) -> dict[str, 
     for name, prelabeler, tolerance in runs:
         window = LabelWindow([blank], view="2d", journal_policy="discard", prelabeler=prelabeler, ask_on_close=False,
                              autosave=False)
+        window.wait_for_frames()  # the model's pre-labels come with the frames
         edits, agreement = label_through_the_window(window, truth, tolerance_s=tolerance)
         key = name if prelabeler is None else f"{name} {tolerance:g}"
         results[f"{key} edits"], results[f"{key} agreement"] = edits, agreement
@@ -254,6 +338,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "hara-bench-labeltool")
     parser.add_argument("--minutes", type=float, default=60.0, help="Length of the session opened and scrubbed.")
     parser.add_argument("--view", choices=("auto", "3d", "2d"), default="auto")
+    parser.add_argument("--runs", type=int, default=5, help="Cold opens and scrubbing rounds to take the median of.")
     parser.add_argument("--tolerance", type=float, nargs="+", default=[0.0, 0.1, 0.3],
                         help="A pre-labeled boundary this close to a true one is kept as it is, seconds "
                              "(0: every boundary is put exactly on the true one).")
@@ -261,19 +346,34 @@ def main() -> None:
     args = parser.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
 
-    from PySide6 import QtWidgets
+    from hara.labeltool.app import application
 
-    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(["bench_labeltool"])
+    app = application()  # as hara label makes it (OpenGL contexts shared: the bench opens many windows)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Qt platform "
           f"{app.platformName()}, Python {platform.python_version()}")
     path = long_session(args.cache, args.minutes)
-    opened = bench_open_and_scrub(app, path, args.view)
-    print(f"\nopen a {args.minutes:g}-minute session ({opened['frames']:,} frames), {opened['view']} view")
-    print(f"  read the file           {opened['read_s']:7.2f} s")
-    print(f"  to a painted window     {opened['open_s']:7.2f} s   (goal <= 3 s)")
-    print(f"  scrubbing redraws       {opened['scrub_hz']:7.1f} /s  (goal >= 30; 0.1 s steps, what changed is painted)")
-    print(f"    ... whole window      {opened['scrub_whole_hz']:7.1f} /s  (every widget repainted at each step)")
-    print(f"  save labels (atomic)    {bench_save(path):7.2f} s   ({path.stat().st_size / 1e6:.0f} MB file)")
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (1, 5, 15 min) before the runs")
+    read = bench_read(path, args.runs)
+    opened = bench_open(app, path, args.view, args.runs)
+    scrub = bench_scrub(app, path, args.view, args.runs)
+    print(f"\nopen a {args.minutes:g}-minute session ({read['frames']:,} frames, {path.stat().st_size / 1e6:.0f} MB), "
+          f"{opened['view']} view; median of {args.runs} runs, each from a cold page cache "
+          "(posix_fadvise DONTNEED on the file)")
+    print(f"  read the file alone      {read['read_cold_s']:7.2f} s   (max {read['read_cold_max_s']:.2f}; "
+          f"{read['read_warm_s']:.2f} s from the page cache)")
+    print(f"  to a usable window       {opened['usable_s']:7.2f} s   (max {opened['usable_max_s']:.2f}; goal <= 3 s: "
+          "overview, detail strip, labels, edits)")
+    print(f"  to the frames shown      {opened['loaded_s']:7.2f} s   (max {opened['loaded_max_s']:.2f}; read on a "
+          f"thread: the event loop paused at most {opened['stall_ms']:.0f} ms while they were read, and "
+          f"{opened['taking_ms']:.0f} ms to take them and make the scene view)")
+    rates = ", ".join(f"{v:.1f}" for v in scrub["scrub"])
+    print(f"  scrubbing redraws        {statistics.median(scrub['scrub']):7.1f} /s  (goal >= 30; 0.1 s steps, what "
+          f"changed is painted; runs: {rates})")
+    print(f"    ... CPU per redraw     {statistics.median(scrub['scrub_cpu_ms']):7.1f} ms  (this process, software "
+          "OpenGL included; the X server's not)")
+    print(f"    ... whole window       {statistics.median(scrub['whole']):7.1f} /s  (every widget repainted at each step)")
+    print(f"  save labels (atomic)     {bench_save(path):7.2f} s")
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} after")
     print("\none edit on 2,000 segments, worst of 300 (ms; goal <= 10)")
     for name, value in bench_edits().items():
         print(f"  {name:22s}  {value:7.3f}")

@@ -64,6 +64,44 @@ def test_screenshot_under_xvfb_draws_the_3d_view(sessions, tmp_path):
     assert scene.reshape(-1, 3).std(axis=0).max() > 10  # objects drawn, not an empty background
 
 
+_NEXT_SESSION_IN_3D = """
+import sys
+from PySide6 import QtCore
+from hara.labeltool.app import application
+from hara.labeltool.window import LabelWindow
+app = application()
+window = LabelWindow(sys.argv[1:], view="3d", journal_policy="discard", ask_on_close=False, autosave=False)
+window.resize(1200, 800)
+window.show()
+for index in (0, 1):
+    if index:
+        window.do_session(1)
+    window.wait_for_frames()
+    window.seek(12.0)
+    timer = QtCore.QElapsedTimer()
+    timer.start()
+    while timer.elapsed() < 400:
+        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 50)
+    picture = window.scene_view.view.grabFramebuffer()
+    colors = {picture.pixel(x, y) for x in range(0, picture.width(), 7) for y in range(0, picture.height(), 7)}
+    print(window.session.name, len(colors))
+window.close()
+"""
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs Xvfb (apt install xvfb) for OpenGL")
+def test_the_next_session_of_a_folder_draws_in_3d_too(sessions):
+    env = {k: v for k, v in os.environ.items() if k not in ("QT_QPA_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    done = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1200x24", sys.executable, "-c", _NEXT_SESSION_IN_3D,
+                           str(sessions / "a_take.h5"), str(sessions / "b_take.h5")],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    # a scene view made later finds pyqtgraph's shaders (pyqtgraph reports a failed item on stdout)
+    assert "Error while drawing" not in done.stdout + done.stderr
+    shown = dict(line.split() for line in done.stdout.splitlines() if line.endswith(tuple("0123456789")))
+    assert set(shown) == {"a_take.h5", "b_take.h5"} and min(int(v) for v in shown.values()) > 20, shown
+
+
 def test_bad_input_gets_one_line_and_exit_2(capsys, sessions, tmp_path, quick_model, monkeypatch):
     session = sessions / "a_take.h5"
     cases = [

@@ -37,11 +37,19 @@ def choose_qt_platform(*, screenshot: bool) -> None:
 
 
 def application() -> object:
-    """The running QApplication, or a new one."""
-    from PySide6 import QtWidgets
+    """The running QApplication, or a new one whose OpenGL contexts share their resources.
+
+    pyqtgraph compiles each OpenGL item's shaders once per process; a scene view made later (the
+    next session of a folder) has a context of its own, where those programs exist only if the
+    contexts share them.
+    """
+    from PySide6 import QtCore, QtWidgets
 
     app = QtWidgets.QApplication.instance()
-    return app if app is not None else QtWidgets.QApplication(["hara label"])
+    if app is not None:
+        return app
+    QtCore.QCoreApplication.setAttribute(QtCore.Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
+    return QtWidgets.QApplication(["hara label"])
 
 
 def save_screenshot(window: object, out: Path, *, size: tuple[int, int] = SCREENSHOT_SIZE) -> None:

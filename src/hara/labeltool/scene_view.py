@@ -80,7 +80,7 @@ def _gl_view_window() -> Any:
 
     window = GLViewWindow()
     surface = QtGui.QSurfaceFormat()
-    surface.setSwapInterval(0)
+    surface.setSwapInterval(0)  # a scrub draws as fast as it can, not at the display's refresh
     surface.setDepthBufferSize(24)  # a window, unlike a QOpenGLWidget, has no depth buffer unless asked
     window.setFormat(surface)
     return window
