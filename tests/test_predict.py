@@ -100,3 +100,38 @@ def test_bad_requests_are_refused_in_one_line(capsys, model_file, unlabeled, tmp
         predict_recording(model, read_recording(unlabeled))
     with pytest.raises(HaraInputError, match="Unknown smoothing 'kalman'"):
         predict_recording(model, read_recording(unlabeled), smooth="kalman")
+
+
+def test_anticipation_with_a_lab_s_labels_says_which_have_no_sampler_and_uses_the_map(capsys, unlabeled, tmp_path):
+    from hara.data.datasets import Dataset, SessionInfo
+    from hara.features import SvmFeatures
+    from hara.labels import LabelVocabulary
+
+    vocabulary = LabelVocabulary(("idle", "approach", "put_down", "wipe"), "idle")
+    rng = np.random.default_rng(0)
+    data = Dataset(vocabulary=vocabulary, sessions=(SessionInfo("s"),), session_ids=np.zeros(120, dtype=np.int64),
+                   times_s=np.arange(120) / 10, label_ids=rng.integers(0, 4, size=120),
+                   computed={"svm684": SvmFeatures.from_values(rng.normal(size=(120, 684)))})
+    model_path = tmp_path / "lab.hara-model"
+    create("hgb", max_iter=3, max_leaf_nodes=4).fit(data).save(model_path)
+    short = tmp_path / "short.h5"
+    from hara.recording_file import write_recording
+
+    write_recording(short, read_recording(unlabeled).window(0.0, 6.0))
+    mapping = tmp_path / "samplers.yaml"
+    mapping.write_text("samplers:\n  approach: reaching\n  put_down: placing\n")
+    code, out, err = run_cli(capsys, "predict", "--model", model_path, short, "--out", tmp_path / "p", "--anticipate",
+                             "--every", "2", "--sampler-map", mapping)
+    assert code == 0, err
+    assert "no sampler makes futures of wipe, so they are never anticipated" in err
+    ahead = read_predictions(tmp_path / "p" / "short.predictions.h5").anticipation
+    assert ahead is not None and len(ahead) == 3
+    named = {vocabulary.names[i] for i in ahead.label_ids[ahead.label_ids >= 0]}
+    assert named <= {"idle", "approach", "put_down"} and "idle" in named
+    code, _, err = run_cli(capsys, "predict", "--model", model_path, short, "--out", tmp_path / "q",
+                           "--sampler-map", mapping)
+    assert code == 2 and "--sampler-map is for anticipation; add --anticipate" in err
+    mapping.write_text("samplers:\n  reach: reaching\n")
+    code, _, err = run_cli(capsys, "predict", "--model", model_path, short, "--out", tmp_path / "q", "--anticipate",
+                           "--sampler-map", mapping)
+    assert code == 2 and "the model has no label 'reach'" in err and len(err.strip().splitlines()) == 1

@@ -20,8 +20,9 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from hara.anticipation.labels import LabelSamplers, SamplerMap
 from hara.anticipation.rollout import future_times, hand_poses, rollout_recording
-from hara.anticipation.samplers import ACTIVITIES, SamplerConfig, sample_trajectories
+from hara.anticipation.samplers import SamplerConfig, sample_trajectories
 from hara.anticipation.state import SceneState, scene_state
 from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.data.inputs import ModelInputs, input_window
@@ -154,11 +155,14 @@ class Anticipator:
         with the label frequencies divided out once (no weight to tune).
     class_prior : array_like, shape (L,), optional
         The label frequencies of the prior's training data (default: uniform).
+    sampler_map : SamplerMap, optional
+        A lab's labels mapped onto the thesis's samplers (default: the thesis's labels by
+        name). :attr:`uncovered` lists the labels no sampler stands for.
     """
 
     def __init__(self, model: Recognizer, *, horizon_s: float = DEFAULT_HORIZON_S, top_k: int = DEFAULT_TOP_K,
                  sampler: Sampler | None = None, distinct: bool = True, prior: Recognizer | None = None,
-                 class_prior: npt.ArrayLike | None = None) -> None:
+                 class_prior: npt.ArrayLike | None = None, sampler_map: SamplerMap | None = None) -> None:
         if not np.isfinite(horizon_s) or horizon_s <= 0:
             raise HaraInputError(f"The anticipation horizon must be a positive number of seconds. Got {horizon_s!r}.")
         if top_k < 1:
@@ -171,12 +175,8 @@ class Anticipator:
         self.sampler = sampler or thesis_sampler()
         self.distinct = distinct
         vocabulary = model.vocabulary_
-        self._label_of: dict[str, int] = {}
-        for activity in ACTIVITIES:
-            name = vocabulary.background if activity == "null" else activity
-            if name in vocabulary.names:
-                self._label_of[activity] = vocabulary.id(name)
-        self.activities: tuple[str, ...] = tuple(self._label_of)
+        self.label_samplers = LabelSamplers.of(vocabulary, sampler_map)
+        self.activities: tuple[str, ...] = self.label_samplers.activities
         self.times_s = future_times(self.horizon_s)
         self.prior = prior
         self._log_class_prior = np.zeros(len(vocabulary))
@@ -194,15 +194,22 @@ class Anticipator:
                     raise HaraInputError(f"class_prior needs {len(vocabulary)} non-negative frequencies.")
                 self._log_class_prior = np.log(np.maximum(frequencies / frequencies.sum(), _PROBABILITY_FLOOR))
 
+    @property
+    def uncovered(self) -> tuple[str, ...]:
+        """The model's labels (not the background) that the thesis's samplers have no futures of."""
+        return self.label_samplers.uncovered
+
     def label_ids(self, trajectories: Trajectories) -> IntArray:
-        """The model's label id of each trajectory's activity (a sampler's own labels pass through)."""
-        vocabulary = self.model.vocabulary_
-        return np.array([self._label_of.get(a, vocabulary.id(a) if a in vocabulary.names else -1)
-                         for a in trajectories.activities], dtype=np.int64)
+        """The model's label id of each trajectory (named by :meth:`sample`), -1 for a name it does not know."""
+        names = self.model.vocabulary_.names
+        index = {name: i for i, name in enumerate(names)}
+        return np.array([index.get(a, -1) for a in trajectories.activities], dtype=np.int64)
 
     def sample(self, recording: Recording, time_s: float, rng: np.random.Generator) -> tuple[SceneState, Trajectories]:
+        """The state at ``time_s`` and the sampled futures, each named by the label it is scored as."""
         state = scene_state(recording, time_s)
-        return state, self.sampler(state, rng, self.times_s, self.horizon_s, self.activities)
+        trajectories = self.sampler(state, rng, self.times_s, self.horizon_s, self.activities)
+        return state, self.label_samplers.relabel(trajectories, self.model.vocabulary_)
 
     def score(self, recording: Recording, state: SceneState, trajectories: Trajectories) -> FloatArray:
         """Each trajectory's score of its own label, in one feature computation and one model call, shape (K,)."""

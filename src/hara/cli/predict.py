@@ -26,15 +26,19 @@ from hara.errors import HaraInputError
 @click.option("--horizon", "horizon_s", type=click.FloatRange(min=0.05, max=10.0), default=1.0, show_default=True)
 @click.option("--every", "every_s", type=click.FloatRange(min=0.05), default=1.0, show_default=True,
               help="Seconds between anticipations.")
+@click.option("--sampler-map", "sampler_map_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A YAML file mapping the model's labels to the thesis's samplers (samplers: {approach: "
+                   "reaching, ...}); without it the thesis's label names are used.")
 @click.option("--force", is_flag=True, help="Overwrite predictions files that exist.")
 def predict(model_paths: tuple[Path, ...], sessions: tuple[Path, ...], out_dir: Path, rate_hz: float, smooth: str,
-            anticipate: bool, horizon_s: float, every_s: float, force: bool) -> None:
+            anticipate: bool, horizon_s: float, every_s: float, sampler_map_path: Path | None, force: bool) -> None:
     """Write what MODEL predicts for each SESSION (with or without labels) to OUT/<session>.predictions.h5.
 
     `hara view SESSION --predictions FILE` and `hara snapshot --predictions FILE` show them;
     the file names its session, and is refused with another.
     """
     from hara.anticipation import Anticipator
+    from hara.anticipation.labels import SamplerMap
     from hara.models import load_model
     from hara.predictions import write_predictions
     from hara.recognition import predict_recording
@@ -48,6 +52,16 @@ def predict(model_paths: tuple[Path, ...], sessions: tuple[Path, ...], out_dir: 
     targets = {(session, model.name): out_dir / (f"{session.stem}.predictions.h5" if len(models) == 1
                                                  else f"{session.stem}.{model.name}.predictions.h5")
                for session in sessions for model in models}
+    if sampler_map_path is not None and not anticipate:
+        raise HaraInputError("--sampler-map is for anticipation; add --anticipate.")
+    sampler_map = SamplerMap.read(sampler_map_path) if sampler_map_path is not None else None
+    anticipators = {model.name: Anticipator(model, horizon_s=horizon_s, sampler_map=sampler_map)
+                    for model in models} if anticipate else {}
+    for model in models:
+        if anticipate and anticipators[model.name].uncovered:
+            click.echo(f"note: {model.name!r}: no sampler makes futures of {', '.join(anticipators[model.name].uncovered)}"
+                       f", so they are never anticipated; map them onto samplers with --sampler-map "
+                       "(docs/own-data.md).", err=True)
     existing = [path for path in targets.values() if path.exists()]
     if existing and not force:
         raise HaraInputError(f"{existing[0]}: already exists; pass --force to overwrite it.")
@@ -55,7 +69,7 @@ def predict(model_paths: tuple[Path, ...], sessions: tuple[Path, ...], out_dir: 
     for session in sessions:
         recording = read_recording(session)
         for model in models:
-            anticipator = Anticipator(model, horizon_s=horizon_s) if anticipate else None
+            anticipator = anticipators.get(model.name)
             try:
                 with progress_bar(f"{session.name}: {model.name}", "sample") as progress:
                     predictions = predict_recording(model, recording, rate_hz=rate_hz, smooth=smooth,
