@@ -487,8 +487,7 @@ def test_the_client_survives_a_restart_of_pupil_capture(session: Recording) -> N
             # The restarted Pupil Capture's clock is another; the client measures it again.
             assert wait_until(lambda: client.offset is not None
                               and abs(client.offset.offset_s - server.clock_offset_s) < 0.005, 4.0)
-            client.poll()  # what arrived before the new offset
-            after = collect(client, 0.3)
+            after = collect(client, 0.3)  # everything since the restart: none of it with the old offset
             assert after and client.reconnects >= 1
     finally:
         server.stop()

@@ -235,7 +235,8 @@ class PupilGaze:
     def counters(self) -> dict[str, int]:
         client = self.client
         return {"received": client.received, "below_confidence": client.below_confidence, "bad": client.bad_messages,
-                "dropped": client.dropped, "reconnects": client.reconnects, "unplaced": self.unplaced}
+                "dropped": client.dropped, "reconnects": client.reconnects, "held": client.held,
+                "unplaced": self.unplaced}
 
 
 def _no_gaze() -> GazeSamples:

@@ -9,6 +9,12 @@ connection, every ``resync_interval_s``, on :meth:`PupilClient.resync`, and when
 back after a stall. When no gaze arrives for ``stale_after_s`` the client asks Pupil Remote
 again for its SUB port: no answer means Pupil Capture went away (the client reconnects when it
 answers again), a new port means it restarted (the client subscribes there).
+
+No datum is queued with an offset that may belong to another clock: after a stall the first
+datum waits for a new estimate; when that fails, or when Pupil's timestamps jump against the
+host clock by more than ``clock_jump_s`` between two datums (Pupil Capture restarted within a
+second, or someone set its clock), the datums are held until the offset is measured again and
+then queued with it (counted in :attr:`PupilClientStats.held`).
 """
 
 from __future__ import annotations
@@ -77,6 +83,9 @@ class PupilClientStats:
         Datums dropped from the full queue (the oldest go first).
     reconnects : int
         Times the client subscribed anew after Pupil Capture went away or restarted.
+    held : int
+        Datums held back until the clock offset was measured again (Pupil's clock had jumped
+        or could not be measured after a stall), then queued with the new offset.
     """
 
     received: int
@@ -85,6 +94,7 @@ class PupilClientStats:
     other_messages: int
     dropped: int
     reconnects: int
+    held: int = 0
 
 
 class PupilClient:
@@ -117,6 +127,9 @@ class PupilClient:
         The stream counts as stopped after this long without a datum.
     retry_interval_s : float
         Time between connection attempts while Pupil Capture does not answer.
+    clock_jump_s : float
+        A jump of Pupil's timestamps against the host clock between two datums beyond this
+        (seconds) means Pupil's clock changed: the offset is measured again before gaze is queued.
     gather_s : float
         When gaze arrives, wait this long for more before taking it (0: take each datum as it
         comes). A recorder that polls every 50 ms loses nothing by 20 ms here and wakes a tenth
@@ -139,6 +152,7 @@ class PupilClient:
         stale_after_s: float = 1.0,
         retry_interval_s: float = 0.5,
         gather_s: float = 0.0,
+        clock_jump_s: float = 0.5,
     ) -> None:
         if not 0 < port < 65536:
             raise HaraInputError(f"The Pupil Remote port must lie in 1..65535. Got {port} instead.")
@@ -149,7 +163,7 @@ class PupilClient:
         if queue_size < 1 or round_trips < 1:
             raise HaraInputError(f"The queue size and the round trips must be at least 1. Got {queue_size} and "
                                  f"{round_trips} instead.")
-        if min(request_timeout_s, resync_interval_s, stale_after_s, retry_interval_s) <= 0:
+        if min(request_timeout_s, resync_interval_s, stale_after_s, retry_interval_s, clock_jump_s) <= 0:
             raise HaraInputError("The client's timeouts and intervals must be positive seconds.")
         if not 0.0 <= gather_s < stale_after_s:
             raise HaraInputError(f"The client's gather_s must lie in 0 s up to stale_after_s ({stale_after_s:g} s). "
@@ -162,8 +176,10 @@ class PupilClient:
         self.resync_interval_s, self.stale_after_s = float(resync_interval_s), float(stale_after_s)
         self.retry_interval_s = float(retry_interval_s)
         self.gather_s = float(gather_s)
+        self.clock_jump_s = float(clock_jump_s)
         self.last_error: BaseException | None = None
         self._queue: deque[GazeDatum] = deque(maxlen=int(queue_size))
+        self._held_limit = int(queue_size)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._attempted = threading.Event()
@@ -176,7 +192,9 @@ class PupilClient:
         self.sub_port = 0
         self.connected = False
         self._counts = dict.fromkeys(("received", "below_confidence", "bad_messages", "other_messages", "dropped",
-                                      "reconnects"), 0)
+                                      "reconnects", "held"), 0)
+        self._held: list[GazeDatum] = []  # waiting for a new clock offset
+        self._previous_datum: tuple[float, float] | None = None  # (Pupil timestamp, host clock) of the last datum
         self._syncs = 0
         self._resync_wanted = False
         self._last_datum_s = -float("inf")
@@ -218,6 +236,10 @@ class PupilClient:
     @property
     def reconnects(self) -> int:
         return self._counts["reconnects"]
+
+    @property
+    def held(self) -> int:
+        return self._counts["held"]
 
     def poll(self) -> list[GazeDatum]:
         """The datums received since the last call, oldest first, with ``host_time_s`` set."""
@@ -339,6 +361,7 @@ class PupilClient:
             self._sub.setsockopt(zmq.SUBSCRIBE, topic.encode("utf-8"))
         self._sub.connect(f"tcp://{self.host}:{port}")
         self.sub_port = port
+        self._previous_datum = None
 
     def _sync(self) -> bool:
         assert self._remote is not None
@@ -356,6 +379,10 @@ class PupilClient:
             self._resync_wanted = False
             self._last_sync_s = self.clock()
             self._synced.notify_all()
+        if self._held:  # what waited for this estimate takes it
+            held, self._held = self._held, []
+            for datum in held:
+                self._queue_datum(dataclasses.replace(datum, host_time_s=datum.timestamp_s + offset.offset_s))
         if previous is not None and abs(offset.offset_s - previous.offset_s) > max(offset.round_trip_s, 1e-3):
             self._emit("clock", f"Pupil clock offset moved by {1000 * (offset.offset_s - previous.offset_s):+.3f} ms")
         return True
@@ -387,21 +414,36 @@ class PupilClient:
             counts["other_messages"] += 1
             return
         counts["received"] += 1
-        self._last_datum_s = self.clock()
+        now = self._last_datum_s = self.clock()
+        previous, self._previous_datum = self._previous_datum, (datum.timestamp_s, now)
         if self._stalled:  # Pupil Capture may have restarted with another clock: measure before using it
             self._stalled = False
             if not self._sync():
                 self._resync_wanted = True
             self._emit("resumed", f"Pupil gaze from {self.host}:{self.port} is back")
+        elif previous is not None and abs((datum.timestamp_s - previous[0]) - (now - previous[1])) > self.clock_jump_s:
+            self._resync_wanted = True  # Pupil's clock jumped: measured in this pass of the thread
+            self._emit("clock", f"Pupil's timestamps moved {datum.timestamp_s - previous[0]:+.3f} s while the host "
+                       f"clock moved {now - previous[1]:.3f} s: measuring its clock again before gaze is queued")
         if datum.confidence < self.min_confidence:
             counts["below_confidence"] += 1
+            return
+        if self._resync_wanted:
+            if len(self._held) >= self._held_limit:
+                counts["dropped"] += 1
+                del self._held[0]
+            self._held.append(datum)
+            counts["held"] += 1
             return
         if self.offset is not offset:  # measured again just now: the datum takes the new offset
             assert self.offset is not None
             datum = dataclasses.replace(datum, host_time_s=datum.timestamp_s + self.offset.offset_s)
+        self._queue_datum(datum)
+
+    def _queue_datum(self, datum: GazeDatum) -> None:
         with self._lock:
             if len(self._queue) == self._queue.maxlen:
-                counts["dropped"] += 1
+                self._counts["dropped"] += 1
             self._queue.append(datum)
 
     def _flush_bad_warning(self, now: float) -> None:
@@ -438,6 +480,7 @@ class PupilClient:
         self._remote, self._sub = None, None
         self.connected = False
         self._stalled = False
+        self._previous_datum = None
 
     def _emit(self, kind: str, message: str) -> None:
         if self.on_event is None:
