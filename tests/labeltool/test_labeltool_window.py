@@ -293,3 +293,28 @@ def test_a_labeled_session_keeps_its_labels_until_p_takes_the_models(qtbot, sess
     assert np.array_equal(editor.boundaries_s, window.session.prelabels.segments.boundaries_s)
     press(qtbot, window, Key.Key_Z, CTRL)
     assert editor.segments().labels == read_recording(path).labels.labels
+
+
+def test_scrubbing_moves_the_lines_and_redraws_the_strip_only_near_its_edges(qtbot, window):
+    from hara.labeltool.timeline import RECENTRE_MARGIN
+
+    detail, overview = window.detail, window.overview
+    window.do_zoom(-1)  # 30 s wide, so that the 40 s session leaves room to scroll
+    window.seek(20.0)
+    start, width = detail.drawn
+    assert (start, width) == (5.0, 30.0) and detail.marker.value() == 20.0
+    image_before = detail.labels_image.image.copy()
+    window.seek(24.0)  # inside the middle of the strip: only the line moves
+    assert detail.drawn == (5.0, 30.0) and detail.marker.value() == 24.0
+    assert np.array_equal(detail.labels_image.image, image_before)
+    window.seek(5.0 + (1 - RECENTRE_MARGIN) * 30.0 + 0.5)  # near the right edge: centred again
+    assert detail.drawn == (14.5, 30.0)
+    window.seek(25.0)
+    assert detail.drawn == (14.5, 30.0)
+    window.do_split()  # an edit draws the strip again where it is
+    assert detail.drawn == (14.5, 30.0) and 25.0 in window.session.editor.boundaries_s
+    assert 25.0 in detail.boundaries.getData()[0]  # the new boundary is drawn
+    window.seek(25.0 + 0.01)  # a hundredth of a second is less than a pixel of the 40 s overview
+    assert overview.marker.value() == 25.0
+    window.seek(30.0)
+    assert overview.marker.value() == 30.0
