@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hara.cli.app import app, write_json
-from hara.cli.common import data_options, json_option, load_split, progress_bar
+from hara.cli.common import check_inputs, data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
 if TYPE_CHECKING:
@@ -39,9 +39,9 @@ if TYPE_CHECKING:
                    "(SESSION.anticipation.h5, for `hara view --predictions` and `hara snapshot --predictions`).")
 @click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
 @json_option
-def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str | None,
-               train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
-               no_cache: bool, horizon_s: float, top_k: int, every_s: float, data_driven: bool, direct_model: str,
+def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
+               split: str | None, train_fraction: float | None, validation: tuple[str, ...], rate_hz: float,
+               cache_dir: Path | None, no_cache: bool, trim_background: bool | None, horizon_s: float, top_k: int, every_s: float, data_driven: bool, direct_model: str,
                report_dir: Path | None, predictions_dir: Path | None, force: bool, json_out: Path | None) -> None:
     """Anticipate the activity HORIZON seconds ahead on the validation split and score it (thesis Table 6.2).
 
@@ -52,6 +52,7 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
     """
     from hara.evaluation.anticipation import anticipation_table
     from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
+    from hara.evaluation.report import data_section
     from hara.models import create, load_model
 
     models = [load_model(path) for path in model_files]
@@ -62,10 +63,13 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
     if direct is not None:
         create(direct)  # an unknown name fails before the work
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
-                    cache_dir=cache_dir, no_cache=no_cache, default=models[0].training_.get("split"))
+                        cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
+                        trim_background=trim_background, default=models[0].training_.get("split"))
+    inputs = []
     for path, model in zip(model_files, models, strict=True):
         try:
             model.check_inputs(result.validation)
+            inputs.append(check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test"))
         except HaraInputError as exc:
             raise HaraInputError(f"{path}: {exc}") from None
     with progress_bar("anticipating", "step") as bar:
@@ -77,12 +81,13 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], split: str
                "on one core:")
     click.echo(anticipation_table(rows))
     if report_dir is not None:
-        written = write_anticipation_report(report_dir, rows, result, title="hara anticipate")
+        written = write_anticipation_report(report_dir, rows, result, title="hara anticipate",
+                                            preamble=data_section(result.how, inputs))
         click.echo(f"wrote {len(written)} report files to {report_dir}")
     if predictions_dir is not None:
         _write_predictions(predictions_dir, rows[0], result, force=force)
     if json_out is not None:
-        write_json(json_out, {"models": [str(p) for p in model_files], "split": result.how,
+        write_json(json_out, {"models": [str(p) for p in model_files], "split": result.how, "inputs": inputs,
                               "anticipation": results_json(rows)})
 
 

@@ -23,7 +23,11 @@ def app(debug: bool) -> None:
 def write_json(path: str | Path | None, payload: object) -> None:
     """Print ``payload`` as JSON, or write it to ``path``."""
     text = json.dumps(payload, indent=2, sort_keys=False)
-    if path in (None, "-"):
+    if path is None or str(path) == "-":  # click gives Path("-") for --json -
         click.echo(text)
     else:
         Path(str(path)).write_text(text + "\n", encoding="utf-8")
+
+
+# Commands registered here rather than in hara.cli's list (they need only the group above).
+from hara.cli import meta as _meta  # noqa: E402,F401

@@ -11,7 +11,7 @@ from typing import Any
 import click
 
 from hara.cli.app import app, write_json
-from hara.cli.common import data_options, json_option, load_split, progress_bar
+from hara.cli.common import check_inputs, data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
 
@@ -49,9 +49,10 @@ def _echo_table(evaluations: Sequence[Any]) -> None:
 @click.option("--param", "params", multiple=True, help="A model parameter, KEY=VALUE (e.g. C=8 gamma=0.0039); repeatable.")
 @click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
 @json_option
-def train(model_name: str, data: tuple[Path, ...], split: str | None, train_fraction: float | None,
-          validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool, out: Path,
-          params: tuple[str, ...], force: bool, json_out: Path | None) -> None:
+def train(model_name: str, data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...], split: str | None,
+          train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
+          no_cache: bool, trim_background: bool | None, out: Path, params: tuple[str, ...], force: bool,
+          json_out: Path | None) -> None:
     """Train a recognizer on the training split of labeled sessions and save it to OUT.
 
     The file holds arrays and JSON only (no pickle), with the labels, the feature schema and
@@ -65,19 +66,21 @@ def train(model_name: str, data: tuple[Path, ...], split: str | None, train_frac
         raise HaraInputError(f"{out}: the folder {out.parent} does not exist.")
     model = create(model_name, **_parse_params(params))
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
-                    cache_dir=cache_dir, no_cache=no_cache)
+                        cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
+                        trim_background=trim_background)
+    inputs = check_inputs(result.train, kind=model.input_kind.name, model=model_name)
     start = time.perf_counter()
     with progress_bar(f"training {model_name}", "fit") as progress:
         model.fit(result.train, validation=result.validation, progress=progress)
     fit_s = time.perf_counter() - start
     model.training_ = {"data": [str(d) for d in data], "split": result.how, "fit_s": fit_s,
-                       "label_counts": result.train.describe()["label_counts"]}
+                       "label_counts": result.train.describe()["label_counts"], "inputs": inputs}
     model.save(out, force=force)
     click.echo(f"trained {model_name} on {len(result.train)} samples of {len(result.train.sessions)} sessions "
                f"in {fit_s:.1f} s; wrote {out}")
     if json_out is not None:
         write_json(json_out, {"model": model_name, "file": str(out), "params": model.get_params(),
-                              "n_train": len(result.train), "fit_s": fit_s, "split": result.how})
+                              "n_train": len(result.train), "fit_s": fit_s, "split": result.how, "inputs": inputs})
 
 
 # --------------------------------------------------------------------------------------
@@ -96,9 +99,9 @@ def train(model_name: str, data: tuple[Path, ...], split: str | None, train_frac
               help="Also report the labels after HMM smoothing of the scores.")
 @click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
 @json_option
-def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_fraction: float | None,
-             validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool,
-             report_dir: Path | None, predictions_out: Path | None, smoothing: bool, force: bool,
+def evaluate(model_file: Path, data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
+             split: str | None, train_fraction: float | None, validation: tuple[str, ...], rate_hz: float,
+             cache_dir: Path | None, no_cache: bool, trim_background: bool | None, report_dir: Path | None, predictions_out: Path | None, smoothing: bool, force: bool,
              json_out: Path | None) -> None:
     """Evaluate a model file on the validation split: per-class precision, recall, F1, macro F1,
     segment metrics (edit, F1@10/25/50), without and with temporal smoothing.
@@ -106,25 +109,28 @@ def evaluate(model_file: Path, data: tuple[Path, ...], split: str | None, train_
     The split defaults to the one the model was trained with.
     """
     from hara.evaluation.evaluate import evaluate as run_evaluation
-    from hara.evaluation.report import write_evaluation_report
+    from hara.evaluation.report import data_section, write_evaluation_report
     from hara.models import load_model
     from hara.recognition import smoother_for
 
     model = load_model(model_file)
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
-                    cache_dir=cache_dir, no_cache=no_cache, default=model.training_.get("split"))
+                        cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
+                        trim_background=trim_background, default=model.training_.get("split"))
     model.check_inputs(result.validation)
+    inputs = check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test")
     smoother = smoother_for(result.train) if smoothing else None
     evaluation = run_evaluation(model, result.validation, smoother=smoother, fit_s=model.training_.get("fit_s"))
     _echo_table([evaluation])
     if report_dir is not None:
         written = write_evaluation_report(report_dir, [evaluation], result.validation,
-                                          title=f"hara evaluate: {model_file.name}")
+                                          title=f"hara evaluate: {model_file.name}",
+                                          preamble=data_section(result.how, [inputs]))
         click.echo(f"wrote {len(written)} report files to {report_dir}")
     if predictions_out is not None:
         _write_predictions(predictions_out, evaluation, result.validation, force=force)
     if json_out is not None:
-        write_json(json_out, {"model_file": str(model_file), "split": result.how,
+        write_json(json_out, {"model_file": str(model_file), "split": result.how, "inputs": inputs,
                               "recognition": {model.name: evaluation.to_dict()}})
 
 
@@ -173,8 +179,9 @@ def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: b
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write gridsearch.md and the heat map gridsearch.png to this folder.")
 @json_option
-def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float | None, validation: tuple[str, ...],
-               rate_hz: float, cache_dir: Path | None, no_cache: bool, model_name: str, c_exp: tuple[int, int],
+def gridsearch(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...], split: str | None,
+               train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
+               no_cache: bool, trim_background: bool | None, model_name: str, c_exp: tuple[int, int],
                gamma_exp: tuple[int, int], folds: int, method: str, n_jobs: int, scheduler: str | None,
                max_samples: int | None, seed: int, out_dir: Path | None, json_out: Path | None) -> None:
     """Grid-search C and gamma of the SVM on the training split (thesis Figure 6.1): macro F1 of a
@@ -182,19 +189,21 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
     import numpy as np
 
     from hara.evaluation.gridsearch import grid_search, powers_of_two
-    from hara.evaluation.report import plot_grid
+    from hara.evaluation.report import data_section, plot_grid
 
     for name, (first, last) in (("--c-exp", c_exp), ("--gamma-exp", gamma_exp)):
         if last < first:
             raise HaraInputError(f"{name} takes FIRST LAST with FIRST <= LAST. Got {first} {last} instead.")
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
-                    cache_dir=cache_dir, no_cache=no_cache)
-    train = result.train
-    if max_samples is not None and max_samples < len(train):
-        rows = np.sort(np.random.default_rng(seed).choice(len(train), size=max_samples, replace=False))
-        train = train.subset(rows)
+                        cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
+                        trim_background=trim_background)
+    inputs = check_inputs(result.train, kind="svm684" if model_name == "svm" else "svm432", model=model_name)
+    training = result.train
+    if max_samples is not None and max_samples < len(training):
+        rows = np.sort(np.random.default_rng(seed).choice(len(training), size=max_samples, replace=False))
+        training = training.subset(rows)
     with progress_bar(f"grid search ({method})", "task") as progress:
-        grid = grid_search(train, model=model_name, Cs=powers_of_two(range(c_exp[0], c_exp[1] + 1)),
+        grid = grid_search(training, model=model_name, Cs=powers_of_two(range(c_exp[0], c_exp[1] + 1)),
                            gammas=powers_of_two(range(gamma_exp[0], gamma_exp[1] + 1)), folds=folds, method=method,
                            n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     click.echo(grid.table())
@@ -205,11 +214,11 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         plot_grid(grid, out_dir / "gridsearch.png")
-        (out_dir / "gridsearch.md").write_text(f"# Grid search ({model_name})\n\n{grid.table()}\n\n"
-                                               "![grid](gridsearch.png)\n", encoding="utf-8")
+        (out_dir / "gridsearch.md").write_text(f"# Grid search ({model_name})\n\n{data_section(result.how, [inputs])}"
+                                               f"\n\n{grid.table()}\n\n![grid](gridsearch.png)\n", encoding="utf-8")
         click.echo(f"wrote {out_dir / 'gridsearch.png'} and {out_dir / 'gridsearch.md'}")
     if json_out is not None:
-        write_json(json_out, {"gridsearch": grid.to_dict(), "split": result.how})
+        write_json(json_out, {"gridsearch": grid.to_dict(), "split": result.how, "inputs": inputs})
 
 
 # --------------------------------------------------------------------------------------
@@ -229,14 +238,16 @@ def gridsearch(data: tuple[Path, ...], split: str | None, train_fraction: float 
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write learning_curve.md and learning_curve.png to this folder.")
 @json_option
-def learning_curve_command(data: tuple[Path, ...], split: str | None, train_fraction: float | None,
-                           validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None, no_cache: bool,
+def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
+                           split: str | None, train_fraction: float | None, validation: tuple[str, ...],
+                           rate_hz: float, cache_dir: Path | None, no_cache: bool, trim_background: bool | None,
                            model_name: str, params: tuple[str, ...], fractions: str, repeats: str | None, seed: int,
                            n_jobs: int, out_dir: Path | None, json_out: Path | None) -> None:
     """Learning curve (thesis Figure 6.2): validation macro F1 of models trained on random subsets
     of the training split, mean and standard deviation per subset size."""
     from hara.evaluation.learning import learning_curve
     from hara.evaluation.report import plot_learning_curve
+    from hara.models import create
 
     def numbers(text: str, kind: type) -> list[Any]:
         try:
@@ -245,7 +256,9 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
             raise HaraInputError(f"Expected comma-separated numbers. Got {text!r} instead.") from None
 
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
-                    cache_dir=cache_dir, no_cache=no_cache)
+                        cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
+                        trim_background=trim_background)
+    inputs = check_inputs(result.train, kind=create(model_name).input_kind.name, model=model_name)
     with progress_bar(f"learning curve ({model_name})", "fit") as progress:
         curve = learning_curve(result.train, result.validation, model=model_name, params=_parse_params(params),
                                fractions=numbers(fractions, float),
@@ -259,7 +272,7 @@ def learning_curve_command(data: tuple[Path, ...], split: str | None, train_frac
                                                    "![curve](learning_curve.png)\n", encoding="utf-8")
         click.echo(f"wrote {out_dir / 'learning_curve.png'}")
     if json_out is not None:
-        write_json(json_out, {"learning_curve": curve.to_dict(), "split": result.how})
+        write_json(json_out, {"learning_curve": curve.to_dict(), "split": result.how, "inputs": inputs})
 
 
 # --------------------------------------------------------------------------------------

@@ -11,11 +11,14 @@ The protocol of the thesis is :func:`load_sessions` then :func:`split_by_time`: 
 the leading and trailing background segments are dropped, samples are taken at 10 Hz, the
 first 80 % of each session trains and the last 20 % validates. :func:`split_by_session`
 and :func:`split_by_actor` hold out whole sessions or actors instead; :func:`build_split`
-does all of it from a folder of session files.
+does all of it from a folder of session files, or trains on some files and tests on others
+(``train=`` / ``test=``, the ``files`` split). Trimming the background is an option
+(``trim=``); the split's ``how`` says whether it was done.
 """
 
 from __future__ import annotations
 
+import glob
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +45,8 @@ ProgressCallback = Callable[[int, int], None]
 DEFAULT_TRAIN_FRACTION = 0.8
 #: The ways to split: the thesis's per-session time split, whole sessions, whole actors.
 SPLITS: tuple[str, ...] = ("time", "session", "actor")
+#: The split of :func:`build_split`'s ``train=`` / ``test=``: named files train, others test.
+FILES_SPLIT = "files"
 
 
 @dataclass(frozen=True)
@@ -256,27 +261,44 @@ class DatasetSplit:
 
 
 def find_sessions(data: str | Path | Sequence[str | Path]) -> list[Path]:
-    """The session files of a folder (every ``*.h5`` that is a hara recording, sorted), or the files given.
+    """The session files of folders (every ``*.h5`` that is a hara recording, sorted), files, or globs.
+
+    A path that does not exist and holds ``*``, ``?`` or ``[`` is a glob pattern (``**``
+    descends folders); the folders it matches are searched as folders are. A file is
+    given once even when several items name it.
 
     Raises
     ------
     HaraInputError
-        When a path does not exist, or no session file is found.
+        When a path does not exist, a pattern matches nothing, or no session file is found.
     """
     items = [data] if isinstance(data, (str, Path)) else list(data)
     paths: list[Path] = []
     for item in items:
         path = Path(item)
-        if path.is_dir():
-            paths += [p for p in sorted(path.glob("*.h5")) if is_recording_file(p)]
-        elif path.is_file():
-            paths.append(path)
+        if not path.exists() and glob.has_magic(str(item)):
+            matches = [Path(match) for match in sorted(glob.glob(str(item), recursive=True))]
+            if not matches:
+                raise HaraInputError(f"{item}: no files match this pattern.")
+            paths += [p for match in matches for p in _sessions_at(match)]
+        elif path.exists():
+            paths += _sessions_at(path)
         else:
             raise HaraInputError(f"{path}: no such file or folder.")
     if not paths:
         where = ", ".join(str(i) for i in items)
         raise HaraInputError(f"{where}: no session files (hara recordings, *.h5) found.")
-    return paths
+    unique: dict[Path, Path] = {}
+    for path in paths:
+        unique.setdefault(path.resolve(), path)
+    return list(unique.values())
+
+
+def _sessions_at(path: Path) -> list[Path]:
+    """A folder's session files, or the file itself (a matched file must be a recording)."""
+    if path.is_dir():
+        return [p for p in sorted(path.glob("*.h5")) if is_recording_file(p)]
+    return [path]
 
 
 def _unique_name(stem: str, taken: set[str]) -> str:
@@ -481,7 +503,7 @@ def split_dataset(
 
 
 def build_split(
-    data: str | Path | Sequence[str | Path],
+    data: str | Path | Sequence[str | Path] = (),
     *,
     split: str = "time",
     train_fraction: float = DEFAULT_TRAIN_FRACTION,
@@ -489,22 +511,77 @@ def build_split(
     rate_hz: float = DEFAULT_RATE_HZ,
     cache_dir: str | Path | None = None,
     progress: ProgressCallback | None = None,
+    train: Sequence[str | Path] = (),
+    test: Sequence[str | Path] = (),
+    trim: bool = True,
 ) -> DatasetSplit:
     """The protocol from files: :func:`find_sessions`, :func:`load_sessions`, :func:`split_dataset`.
+
+    With ``train`` or ``test`` (files, folders or globs, as :func:`find_sessions` takes) the
+    split is by files: the ``train`` sessions train and the ``test`` sessions validate; when
+    only one of them is given, the other is the rest of ``data``. ``trim`` drops each
+    session's leading and trailing background (default True, the thesis's protocol).
+    ``how`` records the split, ``rate_hz`` and ``trim_background``.
 
     Raises
     ------
     HaraInputError
-        As those functions.
+        As those functions; for ``train`` / ``test`` with another split or validation
+        names, a session both in ``train`` and ``test``, or no session left on one side.
     """
-    paths = find_sessions(data)
-    dataset = load_sessions(paths, rate_hz=rate_hz, cache_dir=cache_dir, progress=progress)
-    result = split_dataset(dataset, split=split, train_fraction=train_fraction, validation=validation)
-    return DatasetSplit(result.train, result.validation, {**result.how, "rate_hz": rate_hz})
+    if train or test:
+        if split not in ("time", FILES_SPLIT) or validation:
+            raise HaraInputError("--train / --test choose the training and test sessions themselves; "
+                                 "leave out --split and --validation.")
+        train_paths, test_paths = _files_split(data, train, test)
+        dataset = load_sessions([*train_paths, *test_paths], rate_hz=rate_hz, cache_dir=cache_dir, trim=trim,
+                                progress=progress)
+        held = dataset.session_ids >= len(train_paths)
+        how: dict[str, Any] = {"split": FILES_SPLIT, "train_paths": [str(p) for p in train_paths],
+                               "test_paths": [str(p) for p in test_paths]}
+        result = DatasetSplit(dataset.subset(~held), dataset.subset(held), how)
+    else:
+        dataset = load_sessions(find_sessions(data), rate_hz=rate_hz, cache_dir=cache_dir, trim=trim,
+                                progress=progress)
+        result = split_dataset(dataset, split=split, train_fraction=train_fraction, validation=validation)
+    return DatasetSplit(result.train, result.validation,
+                        {**result.how, "rate_hz": rate_hz, "trim_background": bool(trim)})
+
+
+def _files_split(data: str | Path | Sequence[str | Path], train: Sequence[str | Path],
+                 test: Sequence[str | Path]) -> tuple[list[Path], list[Path]]:
+    """The training and test files of ``train`` / ``test``, the missing side being the rest of ``data``."""
+    pool = find_sessions(data) if (data if isinstance(data, (str, Path)) else list(data)) else []
+    if train and test and pool:
+        raise HaraInputError("Give --data or both --train and --test, not all three: with both, --train and "
+                             "--test name every session.")
+    if not pool and not (train and test):
+        given, other = ("--train", "--test") if train else ("--test", "--train")
+        raise HaraInputError(f"{given} needs {other} or --data (the sessions {given} leaves to the other side).")
+    def rest(named: list[Path]) -> list[Path]:
+        taken = {p.resolve() for p in named}
+        return [p for p in pool if p.resolve() not in taken]
+
+    if train and test:
+        train_paths, test_paths = find_sessions(list(train)), find_sessions(list(test))
+    elif train:
+        train_paths = find_sessions(list(train))
+        test_paths = rest(train_paths)
+    else:
+        test_paths = find_sessions(list(test))
+        train_paths = rest(test_paths)
+    both = {p.resolve() for p in train_paths} & {p.resolve() for p in test_paths}
+    if both:
+        raise HaraInputError(f"{sorted(both)[0]}: is in both --train and --test; a session trains or tests.")
+    if not train_paths or not test_paths:
+        side = "--train" if not train_paths else "--test"
+        raise HaraInputError(f"No session is left for {side}: --data holds only the sessions of the other side.")
+    return train_paths, test_paths
 
 
 __all__ = [
-    "DEFAULT_RATE_HZ", "DEFAULT_TRAIN_FRACTION", "SPLITS", "Dataset", "DatasetSplit", "SessionInfo", "build_split",
+    "DEFAULT_RATE_HZ", "DEFAULT_TRAIN_FRACTION", "FILES_SPLIT", "SPLITS", "Dataset", "DatasetSplit", "SessionInfo",
+    "build_split",
     "find_sessions", "load_sessions", "split_by_actor", "split_by_session", "split_by_time", "split_dataset",
     "trimmed_range",
 ]

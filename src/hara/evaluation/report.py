@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from hara.data.checks import split_line
 from hara.data.datasets import Dataset
 from hara.data.metrics import row_normalized
 from hara.evaluation.evaluate import Evaluation
@@ -187,6 +188,22 @@ def timing_table(evaluations: Sequence[Evaluation]) -> str:
         fit = "—" if result.fit_s is None else f"{result.fit_s:.1f}"
         lines.append(f"| {result.model} | {result.n_train} | {result.n_val} | {fit} | {result.predict_s:.2f} |")
     return "\n".join(lines)
+
+
+def data_section(how: Mapping[str, Any], inputs: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The report's paragraph on the data: the split line, the trimming, the inputs present, the warnings.
+
+    ``how`` is a split's ``how`` as :func:`hara.data.checks.describe_split` fills it; each of
+    ``inputs`` is what :func:`hara.cli.common.check_inputs` returns (kind, valid fraction, gaze).
+    """
+    lines = [f"Data: {split_line(how)}."]
+    for entry in inputs:
+        gaze = "with gaze" if entry.get("gaze") else "no gaze"
+        lines.append(f"Inputs ({entry.get('role', 'training')}): {entry.get('kind')}, "
+                     f"{float(entry.get('valid_fraction', 0.0)):.0%} of the values present, {gaze}.")
+    warnings = [*how.get("warnings", ()), *(w for entry in inputs for w in entry.get("warnings", ()))]
+    lines += [f"Warning: {warning}" for warning in warnings]
+    return "\n\n".join(lines)
 
 
 def report_header(title: str, preamble: str = "") -> list[str]:
