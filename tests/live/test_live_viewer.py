@@ -6,6 +6,7 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
 from live_testing import free_port
 
 from hara.models import load_model
@@ -63,3 +64,63 @@ def test_rerun_refusals_get_one_line_and_exit_status_2(capsys, session, model_fi
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert "no display" in refused("--rerun") and "--rerun-save FILE.rrd" in refused("--rerun")
+
+
+def viewer_of(session, model_file, **options):  # noqa: ANN001, ANN201
+    import rerun as rr
+
+    from hara.live import LiveLoop
+    from hara.live.viewer import LiveViewer
+
+    recording, _ = session
+    model = load_model(model_file)
+    loop = LiveLoop(model, recording.scene, expects_gaze=False)
+    loop.add_frames(recording.times_s[:120], recording.object_poses[:120], recording.joint_poses[:120])
+    stream = rr.RecordingStream("hara-test", recording_id="viewer-test")
+    stream.memory_recording()
+    return loop, LiveViewer(stream, loop.buffer, model.vocabulary_, **options)
+
+
+def recognition(step: int, labels: tuple[str, ...]):  # noqa: ANN201
+    from hara.live.messages import Inputs, RecognitionMessage
+
+    scores = tuple(1.0 if i == 0 else 0.0 for i in range(len(labels)))
+    return RecognitionMessage(session_time_s=0.1 * step, wall_time_s=0.0, step=step, model="hgb", labels=labels,
+                              label_id=0, confidence=1.0, scores=scores, score_kind="probability", posteriors=None,
+                              inputs=Inputs(mocap=True, gaze=False))
+
+
+def test_a_viewer_that_falls_behind_drops_what_does_not_fit_its_queue_and_never_blocks(session, model_file):
+    import threading
+
+    loop, viewer = viewer_of(session, model_file, queue_size=2)
+    entered, release = threading.Event(), threading.Event()
+    logged: list[int] = []
+
+    def slow(message) -> None:  # noqa: ANN001
+        entered.set()
+        release.wait(10.0)
+        logged.append(message.step)
+
+    viewer._log_message = slow  # the logging thread is stuck on the first message
+    labels = tuple(loop.model.vocabulary_.names)
+    viewer(recognition(0, labels))
+    assert entered.wait(10.0)
+    for step in range(1, 5):
+        viewer(recognition(step, labels))  # two fit the queue, two do not: nothing waits
+    assert viewer.dropped == 2
+    release.set()
+    viewer.close()
+    assert logged == [0, 1, 2] and viewer.frames_logged > 0
+
+
+def test_what_the_viewer_thread_raised_is_raised_by_close(session, model_file):
+    loop, viewer = viewer_of(session, model_file, wait_when_behind=True)
+
+    def broken(message) -> None:  # noqa: ANN001
+        raise RuntimeError("the viewer broke")
+
+    viewer._log_message = broken
+    viewer(recognition(0, tuple(loop.model.vocabulary_.names)))
+    with pytest.raises(RuntimeError, match="the viewer broke"):
+        viewer.close()

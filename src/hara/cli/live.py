@@ -89,7 +89,8 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
         from hara.live.viewer import LiveViewer, open_viewer
 
         stream = open_viewer(save=view.get("save"), name=view["name"], start_time_unix=start_time_unix)
-        loop.publish = Fanout(publish, LiveViewer(stream, loop.buffer, recognizer.vocabulary_))
+        loop.publish = Fanout(publish, LiveViewer(stream, loop.buffer, recognizer.vocabulary_,
+                                                  wait_when_behind=catch_up))
         say(f"Rerun: saving to {view['save']}" if view.get("save") is not None else "Rerun: streaming to the viewer")
     return loop
 
