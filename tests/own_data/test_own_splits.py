@@ -210,3 +210,25 @@ def test_no_trim_background_keeps_the_ends_and_says_so(takes, capsys, tmp_path):
     code, out, err = run_cli(capsys, "evaluate", "--model", model, "--data", takes, "--trim-background",
                              "--json", tmp_path / "e.json", *cache(takes))
     assert code == 0 and "leading and trailing background trimmed" in out
+
+
+def test_gridsearch_and_anticipate_take_train_and_test(takes, capsys, tmp_path):
+    split = ["--train", str(takes / "take[12].h5"), "--test", takes / "take0.h5", *cache(takes)]
+    code, out, err = run_cli(capsys, "gridsearch", *split, "--c-exp", 2, 3, "--gamma-exp", -8, -8, "--jobs", 1,
+                             "--out", tmp_path / "grid", "--json", tmp_path / "grid.json")
+    assert code == 0, err
+    grid = json.loads((tmp_path / "grid.json").read_text())
+    assert grid["split"]["train"]["sessions"] == ["take1", "take2"] and grid["inputs"]["kind"] == "svm684"
+    assert grid["gridsearch"]["samples"] == grid["split"]["train"]["samples"]
+    assert "Data: split: files (--train / --test files); train 2 sessions" in (tmp_path / "grid" / "gridsearch.md").read_text()
+    model = tmp_path / "m.hara-model"
+    code, _, err = run_cli(capsys, "train", "--model", "svm", *split, "--out", model)
+    assert code == 0, err
+    code, out, err = run_cli(capsys, "anticipate", "--model", model, "--direct", "none", "--no-data-driven",
+                             "--json", tmp_path / "a.json", "--report", tmp_path / "a", *cache(takes))
+    assert code == 0, err
+    anticipated = json.loads((tmp_path / "a.json").read_text())
+    assert anticipated["split"]["test"]["sessions"] == ["take0"] and anticipated["split"]["split"] == "files"
+    assert anticipated["inputs"][0]["role"] == "test" and anticipated["inputs"][0]["gaze"] is False
+    assert "split: files (--train / --test files); train 2 sessions" in out
+    assert "Data: split: files" in (tmp_path / "a" / "anticipation.md").read_text()
