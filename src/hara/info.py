@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from hara.labels import Segments
+from hara.quality import BodyQuality, recording_quality
 from hara.recording import Recording
 
 
@@ -35,7 +36,12 @@ class LabelStatistics:
 
 @dataclass(frozen=True)
 class RecordingInfo:
-    """A summary of one recording (the content of ``hara info --json``)."""
+    """A summary of one recording (the content of ``hara info --json``).
+
+    ``objects`` and ``joints`` hold the raw tracked fraction of the session's time (a finite
+    pose); ``quality`` holds per body what :mod:`hara.quality` found, with the fraction of
+    frames whose pose is also plausible (no jump's landing, no frozen repeat).
+    """
 
     duration_s: float
     frames: int
@@ -49,16 +55,27 @@ class RecordingInfo:
     gap_count: int = 0
     gap_total_s: float = 0.0
     gap_longest_s: float = 0.0
+    quality: dict[str, BodyQuality] = field(default_factory=dict)
+    speed_threshold_m_s: float = 0.0
+
+    def _body(self, name: str, tracked: float, covered: float) -> dict[str, Any]:
+        entry: dict[str, Any] = {"tracked_fraction": tracked}
+        if name in self.quality:
+            report = self.quality[name].to_json()
+            entry["tracked_plausible_fraction"] = report.pop("tracked_plausible_fraction") * covered
+            entry["quality"] = report
+        return entry
 
     def to_json(self) -> dict[str, Any]:
+        covered = self._covered
         return {
             "duration_s": self.duration_s,
             "frames": self.frames,
             "frame_rate_hz": self.frame_rate_hz,
             "gaps": {"count": self.gap_count, "total_s": self.gap_total_s, "longest_s": self.gap_longest_s},
             "source": self.source,
-            "objects": {name: {"tracked_fraction": value} for name, value in self.objects.items()},
-            "joints": {name: {"tracked_fraction": value} for name, value in self.joints.items()},
+            "objects": {name: self._body(name, value, covered) for name, value in self.objects.items()},
+            "joints": {name: self._body(name, value, covered) for name, value in self.joints.items()},
             "gaze_samples": self.gaze_samples,
             "gaze_valid_fraction": self.gaze_valid_fraction,
             "labels": {
@@ -71,6 +88,15 @@ class RecordingInfo:
                 for name, row in self.labels.items()
             },
         }
+
+    @property
+    def _covered(self) -> float:
+        """The share of the session's time that has frames (gaps have none)."""
+        return 1.0 - self.gap_total_s / self.duration_s if self.frames and self.duration_s > 0 else 1.0
+
+    def plausible_fraction(self, name: str) -> float:
+        """The share of the session's time where body ``name`` had a plausible pose."""
+        return self.quality[name].plausible_fraction * self._covered
 
 
 def label_statistics(segments: Segments) -> dict[str, LabelStatistics]:
@@ -110,6 +136,7 @@ def recording_info(recording: Recording) -> RecordingInfo:
     aligned = recording.aligned_gaze
     gaze_valid = float(aligned.valid.mean()) if len(recording) else 0.0
     labels = label_statistics(recording.labels) if recording.labels is not None else {}
+    quality = recording_quality(recording)
     return RecordingInfo(
         duration_s=recording.duration_s,
         frames=len(recording),
@@ -123,7 +150,46 @@ def recording_info(recording: Recording) -> RecordingInfo:
         gap_count=int(gaps.size),
         gap_total_s=float(gaps.sum()),
         gap_longest_s=float(gaps.max()) if gaps.size else 0.0,
+        quality={body.name: body for body in quality.bodies},
+        speed_threshold_m_s=quality.speed_threshold_m_s,
     )
+
+
+def _problems(body: BodyQuality) -> str:
+    parts = []
+    if body.teleports:
+        parts.append(f"{body.teleports} jumps (worst {body.worst_speed_m_s:.0f} m/s)")
+    if body.frozen_stretches:
+        parts.append(f"{body.frozen_stretches} frozen ({body.frozen_s:.1f} s)")
+    if body.id_swaps:
+        parts.append(f"{body.id_swaps} id swaps with {', '.join(body.swapped_with)}")
+    return ", ".join(parts)
+
+
+def _tracking_table(info: RecordingInfo) -> list[str]:
+    """Raw and plausible tracked share per object (and joints on average), with the problems."""
+    width = max([len(n) for n in (*info.objects, *info.joints)] + [23])
+    lines = [f"  {'tracked fraction of frames':<{width + 2}}{'raw':>10}{'plausible':>10}   "
+             f"problems (jumps faster than {info.speed_threshold_m_s:g} m/s, frozen poses, id swaps)"]
+
+    def row(name: str, raw: float, plausible: float, note: str) -> str:
+        return f"    {name:<{width}}  {100 * raw:6.1f} %  {100 * plausible:6.1f} %   {note}".rstrip()
+
+    for name, value in info.objects.items():
+        body = info.quality.get(name)
+        plausible = info.plausible_fraction(name) if body is not None else value
+        lines.append(row(name, value, plausible, _problems(body) if body is not None else ""))
+    if info.joints:
+        worst = min(info.joints.items(), key=lambda item: item[1])
+        joint_plausible = [info.plausible_fraction(n) for n in info.joints if n in info.quality]
+        lines.append(row("joints", float(np.mean(list(info.joints.values()))),
+                         float(np.mean(joint_plausible)) if joint_plausible else 0.0,
+                         f"on average (lowest: {worst[0]} {100 * worst[1]:.1f} %)"))
+        for name, value in info.joints.items():
+            body = info.quality.get(name)
+            if body is not None and body.has_problems:
+                lines.append(row(f"  {name}", value, info.plausible_fraction(name), _problems(body)))
+    return lines
 
 
 def format_info(info: RecordingInfo, *, title: str) -> str:
@@ -138,19 +204,7 @@ def format_info(info: RecordingInfo, *, title: str) -> str:
     if info.gap_count:
         lines.append(f"  gaps            {info.gap_count} without frames, {info.gap_total_s:.1f} s in all "
                      f"(longest {info.gap_longest_s:.1f} s), counted as untracked")
-    lines += [
-        "",
-        "  tracked fraction of frames",
-    ]
-    width = max([len(n) for n in (*info.objects, *info.joints)] + [6])
-    for name, value in info.objects.items():
-        lines.append(f"    {name:<{width}}  {100 * value:6.1f} %")
-    if info.joints:
-        worst = min(info.joints.items(), key=lambda item: item[1])
-        lines.append(
-            f"    {'joints':<{width}}  {100 * float(np.mean(list(info.joints.values()))):6.1f} % on average "
-            f"(lowest: {worst[0]} {100 * worst[1]:.1f} %)"
-        )
+    lines += ["", *_tracking_table(info)]
     if info.labels:
         lines += ["", f"  {'label':<12}{'segments':>10}{'% segments':>12}{'% time':>9}{'mean s':>9}"]
         for name, row in info.labels.items():

@@ -16,8 +16,11 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
     """Summarize recording FILES: duration, frame rate, tracking and label statistics.
 
     The label table has the shape of thesis Table 3.2 (share of segments, share of time and
-    mean duration per label). With --json, a single file prints one object with the keys
-    duration_s, frames, frame_rate_hz, objects, gaze_valid_fraction and labels.
+    mean duration per label). The tracking table gives per body the raw tracked share and
+    the plausible one, which leaves out jumps faster than 10 m/s, frozen poses (3 or more
+    identical frames) and id swaps, and counts them. With --json, a single file prints one
+    object with the keys duration_s, frames, frame_rate_hz, gaps, objects and joints (each
+    body: tracked_fraction, tracked_plausible_fraction, quality), gaze_valid_fraction and labels.
     """
     from hara.info import format_info, recording_info
     from hara.recording_file import read_recording
