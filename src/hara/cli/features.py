@@ -9,6 +9,9 @@ import click
 from hara.cli.app import app
 from hara.errors import HaraInputError
 
+#: Below this share of valid values (of all samples and columns) `hara features` warns: most are missing.
+MOSTLY_VALID = 0.5
+
 
 @app.command("features")
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
@@ -55,3 +58,11 @@ def features(
     samples = sum(r.times_s.size for r in results)
     click.echo(f"wrote features of {len(results)} sessions ({samples} samples at {rate_hz:g} Hz, "
                f"{cached} from the cache) to {out}")
+    values = sum(r.features.valid.size for r in results)
+    valid = sum(int(r.features.valid.sum()) for r in results) / values if values else 0.0
+    if valid < MOSTLY_VALID:
+        from hara.cli.common import warn
+        from hara.data.checks import STAND_IN_FIX
+
+        warn(f"only {100 * valid:.1f} % of the feature values are valid (the rest are missing and become 0 for "
+             f"the models); check the tracking with hara info, and if the hands are rigid bodies, {STAND_IN_FIX}.")

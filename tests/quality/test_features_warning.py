@@ -1,0 +1,37 @@
+"""`hara features` warns in one line when most feature values are invalid."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from hara.features.store import read_feature_file
+from hara.recording import GazeStream
+from hara.recording_file import write_recording
+from hara_testing import make_recording, run_cli
+
+
+def test_features_warn_when_most_values_are_invalid(tmp_path, capsys):
+    rec = make_recording(600)
+    gaze = rec.gaze
+    untracked = dataclasses.replace(
+        rec, joint_poses=np.full_like(rec.joint_poses, np.nan),  # no hands, no head
+        gaze=GazeStream(gaze.times_s, gaze.origins, gaze.far_points, np.zeros_like(gaze.confidence)))
+    write_recording(tmp_path / "bad.h5", untracked)
+    status, out, err = run_cli(capsys, "features", tmp_path / "bad.h5", "--out", tmp_path / "f.h5", "--no-cache")
+    assert status == 0, err
+    valid = read_feature_file(tmp_path / "f.h5")[0].features.valid.mean()
+    assert valid < 0.5
+    lines = err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"hara: warning: only {100 * valid:.1f} % of the feature values are valid")
+    assert "hara info" in lines[0] and "skeleton.rigid_bodies" in lines[0]
+
+
+def test_features_do_not_warn_when_most_values_are_valid(tmp_path, capsys):
+    write_recording(tmp_path / "good.h5", make_recording(600))
+    status, out, err = run_cli(capsys, "features", tmp_path / "good.h5", "--out", tmp_path / "f.h5", "--no-cache")
+    assert status == 0, err
+    assert read_feature_file(tmp_path / "f.h5")[0].features.valid.mean() >= 0.5
+    assert "warning" not in err and "wrote features of 1 sessions" in out
