@@ -162,8 +162,10 @@ class Tap(Generic[Batch]):
         held, self._held = self._held, []
         if len(held) <= 1:
             return held[0] if held else None
-        joined: dict[str, Any] = {field.name: None if any(getattr(b, field.name) is None for b in held)
-                  else np.concatenate([getattr(b, field.name) for b in held]) for field in dataclasses.fields(held[0])}
+        joined: dict[str, Any] = {}
+        for field in dataclasses.fields(held[0]):
+            parts = [getattr(batch, field.name) for batch in held]
+            joined[field.name] = None if any(part is None for part in parts) else np.concatenate(parts)
         return type(held[0])(**joined)
 
 
