@@ -162,10 +162,17 @@ def uniform_sample_times(recording: Recording, rate_hz: float = 10.0) -> FloatAr
     rate_hz = check_rate(rate_hz)
     if len(recording) == 0:
         return np.zeros(0)
-    first, last = float(recording.times_s[0]), float(recording.times_s[-1])
-    count = int(np.floor((last - first) * rate_hz + 1e-6)) + 1
-    out: FloatArray = first + np.arange(count) / rate_hz
+    out: FloatArray = float(recording.times_s[0]) + np.arange(uniform_sample_count(recording, rate_hz)) / rate_hz
     return out
+
+
+def uniform_sample_count(recording: Recording, rate_hz: float = 10.0) -> int:
+    """How many times :func:`uniform_sample_times` gives, without making them."""
+    rate_hz = check_rate(rate_hz)
+    if len(recording) == 0:
+        return 0
+    first, last = float(recording.times_s[0]), float(recording.times_s[-1])
+    return int(np.floor((last - first) * rate_hz + 1e-6)) + 1
 
 
 def check_rate(rate_hz: float) -> float:

@@ -41,17 +41,22 @@ from numpy.typing import NDArray
 
 from hara import __version__
 from hara.errors import HaraInputError
-from hara.features.frames import check_rate, uniform_sample_times
+from hara.features.frames import check_rate, uniform_sample_count, uniform_sample_times
 from hara.features.schema import FEATURE_VERSION, svm_schema
 from hara.features.svm import SvmFeatures, svm_features
 from hara.labels import LabelVocabulary
 from hara.recording_file import read_recording
+from hara.resources import check_memory
 
 FILE_FORMAT = "hara-features"
 FILE_FORMAT_VERSION = 1
 #: Bump when the layout of a cache entry changes.
 CACHE_FORMAT_VERSION = 1
 DEFAULT_RATE_HZ = 10.0
+#: Peak memory of computing one sample's features, bytes: the 684 values (float64) and their
+#: validity mask are 6.2 kB; tracemalloc measured a peak of 8.1 kB per sample for 16,000
+#: samples of a simulated session.
+PEAK_BYTES_PER_SAMPLE = 8 * 1024
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,9 @@ def compute_session_features(path: str | Path, *, rate_hz: float = DEFAULT_RATE_
     path = Path(path)
     rate_hz = check_rate(rate_hz)
     recording = read_recording(path)
+    count = uniform_sample_count(recording, rate_hz)
+    check_memory(count * PEAK_BYTES_PER_SAMPLE, what=f"{path}: {count} feature samples at {rate_hz:g} Hz over "
+                 f"{recording.duration_s:.1f} s", advice="choose a lower --rate")
     times = uniform_sample_times(recording, rate_hz)
     features = svm_features(recording, times)
     labels = recording.labels

@@ -15,6 +15,11 @@ match ``checksums.json`` (edited or damaged after it was written) is refused; so
 member the checksums do not list. The checksums guard against accidental damage and
 careless edits; they do not make a file from an untrusted source trustworthy, which the
 format achieves by holding no code.
+
+Before any member is read, the zip's directory is checked: the members together may inflate
+to at most :data:`MAX_INFLATION` times the file's size on disk (or :data:`INFLATION_FLOOR_BYTES`)
+and never to more than the machine's memory, so a small file cannot make the reader allocate
+gigabytes. JSON members nest at most 64 levels deep (:mod:`hara.json_text`).
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ from numpy.typing import NDArray
 
 from hara import __version__
 from hara.errors import HaraInputError
+from hara.json_text import parse_json
+from hara.resources import check_memory, format_bytes
 
 FORMAT_NAME = "hara-model"
 FORMAT_VERSION = 1
@@ -44,6 +51,12 @@ ARRAY_PREFIX = "arrays/"
 BLOB_PREFIX = "blobs/"
 #: The largest member a reader accepts (a guard against zip bombs), bytes.
 MAX_MEMBER_BYTES = 8 * 1024**3
+#: How much larger than the file its members may be, all together, once inflated. A model's
+#: arrays and weights compress 1.1-10 times; a zip bomb's zeros about 1,000 times.
+MAX_INFLATION = 100
+#: What the members may hold in all whatever the file's size, bytes (a small file of a small
+#: model may compress its JSON more than :data:`MAX_INFLATION` times).
+INFLATION_FLOOR_BYTES = 64 * 1024**2
 
 
 @dataclass(frozen=True)
@@ -132,6 +145,20 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) ->
         raise HaraInputError(f"{path}: the model file is damaged ({info.filename}: {exc}).") from exc
 
 
+def _check_sizes(infos: list[zipfile.ZipInfo], path: Path) -> None:
+    """Refuse members that would inflate far beyond the file's size, or beyond the machine's memory,
+    before any of them is read."""
+    total = sum(info.file_size for info in infos)
+    on_disk = path.stat().st_size
+    if total > max(MAX_INFLATION * on_disk, INFLATION_FLOOR_BYTES):
+        raise HaraInputError(
+            f"{path}: the model file's members would inflate to {format_bytes(total)} from {format_bytes(on_disk)} "
+            f"on disk (more than {MAX_INFLATION} times); a model file does not compress that much, so it is "
+            "damaged or not a hara model."
+        )
+    check_memory(total, what=f"{path}: the model file's members", advice="load it on a larger machine")
+
+
 def read_model_file(path: str | Path) -> ModelFile:
     """Read and verify a model file.
 
@@ -161,12 +188,12 @@ def read_model_file(path: str | Path) -> ModelFile:
         if CONFIG_MEMBER not in infos or CHECKSUM_MEMBER not in infos:
             raise HaraInputError(f"{path}: a zip file, but not a hara model file (it has no {CONFIG_MEMBER} "
                                  f"and {CHECKSUM_MEMBER}).")
-        try:
-            checksums = json.loads(_read_member(archive, infos[CHECKSUM_MEMBER], path))
-            if not isinstance(checksums, dict):
-                raise ValueError("not a JSON object")
-        except ValueError as exc:
-            raise HaraInputError(f"{path}: the model file's {CHECKSUM_MEMBER} is damaged ({exc}).") from exc
+        _check_sizes(list(infos.values()), path)
+        checksums = parse_json(_read_member(archive, infos[CHECKSUM_MEMBER], path),
+                               source=f"{path}: the model file's {CHECKSUM_MEMBER}")
+        if not isinstance(checksums, dict) or not all(isinstance(v, str) for v in checksums.values()):
+            raise HaraInputError(f"{path}: the model file's {CHECKSUM_MEMBER} is damaged (not an object of "
+                                 "member names and digests).")
         for member in infos:
             if member != CHECKSUM_MEMBER and member not in checksums:
                 raise HaraInputError(f"{path}: the model file was modified after it was written: "
@@ -180,10 +207,7 @@ def read_model_file(path: str | Path) -> ModelFile:
                 raise HaraInputError(f"{path}: the model file was modified after it was written: "
                                      f"{member!r} does not match its checksum.")
             members[member] = data
-    try:
-        config = json.loads(members[CONFIG_MEMBER])
-    except ValueError as exc:
-        raise HaraInputError(f"{path}: the model file's {CONFIG_MEMBER} is not JSON ({exc}).") from exc
+    config = parse_json(members[CONFIG_MEMBER], source=f"{path}: the model file's {CONFIG_MEMBER}")
     if not isinstance(config, dict) or config.get("format") != FORMAT_NAME:
         raise HaraInputError(f"{path}: a zip file, but not a hara model file (its format is not {FORMAT_NAME!r}).")
     version = config.get("format_version")

@@ -354,7 +354,15 @@ class TorchSequenceRecognizer(Recognizer):
         members = architecture.get("members", 1)
         if isinstance(members, bool) or not isinstance(members, int) or members < 1:
             raise HaraInputError(f"{source}: the network's member count must be a whole number >= 1, not {members!r}.")
-        networks = [self._build_network(architecture, build_encoder(architecture)) for _ in range(members)]
+        # Weights are checked only after building every member: first make sure the blob can hold them
+        # (a count of 100,000,000 members would otherwise build networks for hours).
+        first = self._build_network(architecture, build_encoder(architecture))
+        member_bytes = sum(tensor.numel() * tensor.element_size() for tensor in first.state_dict().values())
+        if members * member_bytes > len(state.blobs["weights"]):
+            raise HaraInputError(f"{source}: the network weights hold {len(state.blobs['weights'])} bytes, too few "
+                                 f"for {members} members of {member_bytes} bytes each.")
+        networks = [first, *(self._build_network(architecture, build_encoder(architecture))
+                             for _ in range(members - 1))]
         network = networks[0] if members == 1 else EnsembleNetwork(networks)
         load_state_bytes(network, state.blobs["weights"], source=source)
         self.network_ = network.eval()

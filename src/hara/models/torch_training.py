@@ -58,6 +58,7 @@ import copy
 import io
 import math
 import os
+import re
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -604,6 +605,20 @@ def state_to_bytes(network: nn.Module) -> bytes:
     return buffer.getvalue()
 
 
+def _torch_refusal(exc: Exception) -> str:
+    """The reason in torch's refusal, in one line, without its advice to load the file anyway
+    (``weights_only=False``), which would run whatever code the file holds."""
+    text = " ".join(str(exc).split())
+    reason = re.search(r"WeightsUnpickler error: (.*?)(?: Check the documentation| Please use|$)", text)
+    if reason is None:
+        return text[:200] or type(exc).__name__
+    found = re.search(r"GLOBAL (\S+) was not an allowed global", reason.group(1))
+    if found is not None:
+        return (f"they hold a {found.group(1)}, and only plain tensors are loaded, since anything else could run "
+                "code")
+    return f"not a torch weights file: {reason.group(1).strip()}"
+
+
 def load_state_bytes(network: nn.Module, data: bytes, *, source: str = "the model file") -> None:
     """Load weights written by :func:`state_to_bytes`, with ``weights_only=True`` (no code runs).
 
@@ -615,7 +630,7 @@ def load_state_bytes(network: nn.Module, data: bytes, *, source: str = "the mode
     try:
         state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for bad bytes; say which file, keep the cause
-        raise HaraInputError(f"{source}: the network weights cannot be read ({exc}).") from exc
+        raise HaraInputError(f"{source}: the network weights cannot be read ({_torch_refusal(exc)}).") from exc
     if not isinstance(state, dict):
         raise HaraInputError(f"{source}: the network weights are not a state dict.")
     try:
