@@ -215,8 +215,9 @@ class RecordingWriter:
         time has passed since the last flush. A live recorder calls it on a timer, so that a stream
         that stalls (no more appends) is flushed all the same."""
         buffered_span = 0.0
-        if self._frames:
-            buffered_span = float(self._frames[-1][0][-1] - self._frames[0][0][0])
+        batches = [frames[0] for frames in self._frames if frames[0].size]
+        if batches:
+            buffered_span = float(batches[-1][-1] - batches[0][0])
         waited = time.monotonic() - self._last_flush_wall
         if buffered_span >= self.flush_interval_s or waited >= self.flush_interval_s:
             self.flush()

@@ -40,6 +40,11 @@ __all__ = ["app", "main"]
 # entry point
 
 
+def one_line(message: str) -> str:
+    """A refusal as the one line the README promises, whatever a library put in its message."""
+    return " ".join(line.strip() for line in message.splitlines() if line.strip())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -50,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HaraInputError as exc:
         if debug:
             traceback.print_exc()
-        click.echo(f"hara: error: {exc}", err=True)
+        click.echo(f"hara: error: {one_line(str(exc))}", err=True)
         return EXIT_BAD_INPUT
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)

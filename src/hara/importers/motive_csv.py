@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import re
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -175,6 +176,14 @@ def _trimmed(row: list[str]) -> list[str]:
 def _header_pairs(row: list[str]) -> dict[str, str]:
     cells = [c.strip() for c in row]
     return {cells[i]: cells[i + 1] if i + 1 < len(cells) else "" for i in range(0, len(cells), 2) if cells[i]}
+
+
+def _positive_number(text: str) -> bool:
+    try:
+        value = float(text)
+    except ValueError:
+        return False
+    return math.isfinite(value) and value > 0
 
 
 def read_motive_csv(path: str | Path) -> MotiveTake:
@@ -537,6 +546,10 @@ def _frame_times(take: MotiveTake, assumptions: list[Assumption], rate_hz: float
                                       f"({take.times_s[0]:g} s)", "the given rate", "--rate"))
         return take.times_s[0] + (take.frame_numbers - take.frame_numbers[0]) / rate_hz, rate_hz
     for key in ("Export Frame Rate", "Capture Frame Rate"):
+        written = take.header.get(key, "").strip()
+        if written and not _positive_number(written):
+            raise HaraInputError(f"{take.path}, line 1: the header's '{key}' must be a positive number of Hz. "
+                                 f"Got {written!r} instead; pass --rate to give the rate.")
         rate = take.header_float(key)
         if not rate:
             continue

@@ -24,6 +24,8 @@ for the whole session.
 
 from __future__ import annotations
 
+import math
+import struct
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -184,7 +186,8 @@ def load_bag_map(path: str | Path) -> BagMap:
     rate = data.get("rate_hz")
     gap = data.get("max_gap_s")
     for key, number in (("rate_hz", rate), ("max_gap_s", gap)):
-        if number is not None and (isinstance(number, bool) or not isinstance(number, (int, float)) or number <= 0):
+        if number is not None and (isinstance(number, bool) or not isinstance(number, (int, float))
+                                   or not math.isfinite(number) or number <= 0):
             raise HaraInputError(f"{path}, line {line_of(data, key) or 1}: '{key}' must be a positive number. "
                                  f"Got {number!r} instead.")
     return BagMap(tuple(topics), str(data.get("world_frame", "world")).lstrip("/"), time,
@@ -241,9 +244,21 @@ def _open_reader(path: Path) -> Any:
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
-    except (AnyReaderError, FileNotFoundError, OSError, ValueError, KeyError) as exc:
-        raise HaraInputError(f"{path}: not a readable ROS bag ({exc}).") from exc
+    except (AnyReaderError, *_DAMAGED_BAG_ERRORS) as exc:
+        raise HaraInputError(f"{path}: not a readable ROS bag ({_one_line(exc)}).") from exc
     return reader
+
+
+#: What rosbags raises for a damaged bag beside its own AnyReaderError: an MCAP cut after its magic
+#: (TypeError from ord() of nothing), a truncated record (struct.error, EOFError, IndexError), a
+#: broken metadata.yaml (KeyError, ValueError), ...
+_DAMAGED_BAG_ERRORS = (OSError, ValueError, KeyError, TypeError, IndexError, EOFError, struct.error)
+
+
+def _one_line(exc: BaseException) -> str:
+    """A library's message on one line (a YAML error spans several), at most 300 characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], list[str], list[str]]:
@@ -314,8 +329,8 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
                 if (spec.topic, child) not in tracks:
                     raise HaraInputError(f"{bag_map.source}, line {spec.line}: no transform {bag_map.world_frame} -> "
                                          f"{child} on {spec.topic!r} in {path}.")
-    except AnyReaderError as exc:
-        raise HaraInputError(f"{path}: a message cannot be decoded ({exc}).") from exc
+    except (AnyReaderError, *_DAMAGED_BAG_ERRORS) as exc:
+        raise HaraInputError(f"{path}: a message cannot be decoded ({_one_line(exc)}).") from exc
     finally:
         reader.close()
     if unstamped:

@@ -62,6 +62,11 @@ class Table:
     names: tuple[str, ...]
     row_lines: NDArray[np.int64]  # 1-based line (CSV) or row number (Parquet) of each row
     row_word: str  # "line" or "row"
+    header_line: int = 1  # 1-based line of the header (CSV)
+
+
+#: The first bytes of .xlsx/.ods (zip) and .xls (OLE2) files.
+_SPREADSHEET_SIGNATURES = (b"PK\x03\x04", b"\xd0\xcf\x11\xe0")
 
 
 def read_table(path: str | Path) -> Table:
@@ -89,6 +94,10 @@ def read_table(path: str | Path) -> Table:
             values = table.column(name).to_pylist()
             columns[name.strip()] = ["" if v is None else str(v) for v in values]
         return Table(str(path), columns, tuple(columns), np.arange(1, table.num_rows + 1), "row")
+    with path.open("rb") as handle:
+        if handle.read(4) in _SPREADSHEET_SIGNATURES:
+            raise HaraInputError(f"{path}: a spreadsheet workbook (Excel or OpenDocument), not a CSV file; "
+                                 "save the sheet as CSV (or Parquet).")
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
@@ -114,7 +123,8 @@ def read_table(path: str | Path) -> Table:
             raise HaraInputError(f"{path}, line {line}: {len(cells)} cells where the header has {len(header)}{tail}.")
         for name, cell in zip(header, cells, strict=True):
             columns[name].append(cell)
-    return Table(str(path), columns, tuple(header), np.array([line for line, _ in body], dtype=np.int64), "line")
+    return Table(str(path), columns, tuple(header), np.array([line for line, _ in body], dtype=np.int64), "line",
+                 header_line=first + 1)
 
 
 def _numbers(table: Table, name: str) -> NDArray[np.float64]:
@@ -259,6 +269,9 @@ def import_pose_table(
         a truncated row, or a body that cannot be mapped; each names the file and line.
     """
     table = read_table(path)
+    if table.row_lines.size == 0:
+        where = f"{table.source}, line {table.header_line}" if table.row_word == "line" else table.source
+        raise HaraInputError(f"{where}: the table has a header but no rows.")
     source = table.source
     time_name = _find(table.names, TIME_COLUMNS)
     if time_name is None:
