@@ -398,8 +398,10 @@ def test_the_confidence_threshold_filters_and_counts(session: Recording) -> None
     low = int(np.sum(session.gaze.confidence < 0.6))
     assert low > 0 and 0 < stats.below_confidence <= low
     assert stats.received - stats.below_confidence == stats.dropped + len(kept)
-    confident = [d for d in datums_from_pupil_gaze(feed.gaze, pupil_clock_offset_s=1234.5) if d.confidence >= 0.6]
-    assert [d.timestamp_s for d in kept] == [d.timestamp_s for d in confident[-5:]]
+    confident = [d for d in datums_from_pupil_gaze(feed.gaze) if d.confidence >= 0.6]
+    # At 4x, Pupil's clock runs at the host's rate: a datum is stamped with the Pupil time it was due at.
+    due = [server.session_start_s + (d.timestamp_s - server.session_start_s) / 4.0 + 1234.5 for d in confident[-5:]]
+    np.testing.assert_allclose([d.timestamp_s for d in kept], due, rtol=0, atol=1e-9)
 
 
 class FakeRemote:
@@ -528,10 +530,10 @@ def test_the_stand_in_answers_pupil_remote(session: Recording) -> None:
             assert [ask(c) for c in ("R", "R my_session", "r", "C", "c")] == ["OK"] * 5
             assert ask("hello") == "Unknown command."
             assert ask("notify.recording.should_start", "payload") == "Message forwarded."
+            assert wait_until(lambda: server.finished, 3.0)  # Remote answers while the samples go out
             assert ask("T 10.0") == "Timesync successful."
             assert float(ask("t")) == pytest.approx(10.0, abs=1e-9)  # speed 0: the clock stands between samples
             assert ask("T soon") == "'soon' cannot be converted to float."
-            assert wait_until(lambda: server.finished, 3.0)
             assert server.published + server.skipped == len(session.gaze)
         finally:
             req.close(linger=0)

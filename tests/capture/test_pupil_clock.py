@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import zmq
 from test_pupil import HOST, PUPIL_OFFSET_S, collect, session, wait_until
@@ -49,3 +51,28 @@ def test_gaze_after_pupils_clock_jumps_waits_for_the_new_offset(session: Recordi
                                atol=0.05)
     assert client.held >= 1 and client.stats().held == client.held
     assert any(e.kind == "clock" and "measuring its clock again" in e.message for e in events)
+
+
+def test_a_faster_stand_in_keeps_pupils_clock_at_the_hosts_rate(session: Recording) -> None:
+    feed = GazeFeed.from_recording(session)
+    with PupilServer(feed, port=0, speed=4.0, pupil_clock_offset_s=PUPIL_OFFSET_S) as server, \
+            PupilClient(port=server.port, min_confidence=0.0) as client:
+        arrivals: list[float] = []
+        received = []
+        deadline = time.monotonic() + 5.0  # the session's 2 s take 0.5 s at 4x
+        while time.monotonic() < deadline:
+            batch = client.poll()
+            received += batch
+            arrivals += [client.clock()] * len(batch)  # polled every 10 ms: an arrival up to that late
+            if server.finished and not batch and received:
+                break
+            time.sleep(0.01)
+        true_offset = server.clock_offset_s
+    assert len(received) > 100
+    stamps = np.array([d.timestamp_s for d in received])
+    # Stamped when due: the session's spacing shrunk 4 times, and on the host clock no later than the arrival.
+    sent = {round(t, 6) for t in feed.gaze.timestamps_s}
+    session_times = server.session_start_s + (stamps - server.session_start_s - PUPIL_OFFSET_S) * 4.0
+    assert np.mean([round(t, 6) in sent for t in session_times]) > 0.99
+    host = stamps + true_offset
+    assert np.all(host <= np.array(arrivals) + 1e-3) and np.median(np.array(arrivals) - host) < 0.05

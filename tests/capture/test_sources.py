@@ -82,3 +82,42 @@ def test_the_arrival_clock_matches_the_frame_at_a_time_reference(seed):
     cuts = np.unique(np.concatenate([[0, count], rng.integers(0, count, 300)]))
     got = np.concatenate([clock.host_times(arrival[a:b], device[a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+class FakePupilClient:
+    """A Pupil client's surface that PupilGaze reads: queued datums and the host clock."""
+
+    def __init__(self, datums: list) -> None:
+        self.datums, self.now, self.alive = datums, 100.0, True
+        self.received = self.below_confidence = self.bad_messages = self.dropped = self.reconnects = self.held = 0
+
+    def clock(self) -> float:
+        return self.now
+
+    def poll(self) -> list:
+        out, self.datums = self.datums, []
+        return out
+
+
+def test_pupil_gaze_drops_and_counts_datums_stamped_in_the_future():
+    import dataclasses
+
+    from hara.capture.pupil.protocol import BINOCULAR_TOPIC, GazeDatum
+    from hara.capture.recorder import HeadsetTrack
+    from hara.capture.sources import PupilGaze
+
+    def datum(host_s: float) -> GazeDatum:
+        return GazeDatum(BINOCULAR_TOPIC, host_s - 50.0, 0.9, (0.5, 0.5), (0.0, 0.0, 500.0),
+                         ((30.0, 0.0, 0.0), (-30.0, 0.0, 0.0)), ((0.0, 0.0, 1.0), (0.0, 0.0, 1.0)), (), host_s)
+
+    scene = dataclasses.replace(default_scene(), headset_id=None)
+    client = FakePupilClient([datum(99.7), datum(99.8), datum(105.0), datum(99.98)])
+    gaze = PupilGaze(client, scene, wait_s=0.5, batch_s=0.1)  # type: ignore[arg-type]
+    samples = gaze.poll(HeadsetTrack())
+    np.testing.assert_allclose(samples.host_times_s, [99.7, 99.8, 99.98])  # ready: the oldest is 0.3 s old
+    np.testing.assert_allclose(samples.device_times_s, [49.7, 49.8, 49.98])
+    assert gaze.ahead == 1 and gaze.counters()["ahead"] == 1 and gaze.unplaced == 0
+    client.datums = [datum(100.02)]
+    assert len(gaze.poll(HeadsetTrack())) == 0  # younger than batch_s: it waits for more
+    client.now = 100.2
+    assert gaze.poll(HeadsetTrack()).host_times_s.tolist() == [100.02]

@@ -189,7 +189,8 @@ class PupilGaze:
     motion-capture stream, and the scene's calibration ``eye_in_headset``, as the Pupil
     importer does; a datum newer than the newest headset pose waits for it (gaze that
     arrives before its motion capture), one older than the track's memory is dropped
-    and counted. Samples are placed in batches of ``batch_s`` (default 0.1 s). A scene without a headset takes the gaze as being in the world frame already.
+    and counted, and so is one stamped later than now by more than ``wait_s`` (``ahead``: its
+    clock offset cannot be right). Samples are placed in batches of ``batch_s`` (default 0.1 s). A scene without a headset takes the gaze as being in the world frame already.
     """
 
     def __init__(self, client: PupilClient, scene: Scene, *, wait_s: float = 0.5, batch_s: float = 0.1) -> None:
@@ -198,6 +199,7 @@ class PupilGaze:
         self.wait_s = wait_s
         self.batch_s = batch_s
         self.unplaced = 0
+        self.ahead = 0
         self._pending: list[GazeDatum] = []
 
     @property
@@ -206,18 +208,25 @@ class PupilGaze:
 
     def poll(self, headset: HeadsetTrack) -> GazeSamples:
         self._pending += self.client.poll()
-        # Samples are placed ``batch_s`` at a time: the placement's cost is per call, not per sample.
-        oldest = self._pending[0].host_time_s if self._pending else None
-        if oldest is None or oldest > self.client.clock() - self.batch_s:
+        if not self._pending:
             return _no_gaze()
+        now = self.client.clock()
         times = np.array([d.host_time_s for d in self._pending], dtype=np.float64)
+        ahead = times > now + self.wait_s  # not yet arrived, by its stamp: a wrong clock offset
+        if ahead.any():  # dropped and counted: waiting for them would hold everything after them
+            self.ahead += int(np.count_nonzero(ahead))
+            self._pending = [d for d, late in zip(self._pending, ahead, strict=True) if not late]
+            times = times[~ahead]
+        # Samples are placed ``batch_s`` at a time: the placement's cost is per call, not per sample.
+        if not times.size or times[0] > now - self.batch_s:
+            return _no_gaze()
         if self.scene.headset_id is None:
             ready = np.ones(times.size, dtype=bool)
             poses = np.tile(IDENTITY_POSE, (times.size, 1))
         else:
             newest = headset.newest_s
             # Wait for the headset pose unless motion capture is silent for longer than wait_s.
-            ready = (times <= newest) | (times < self.client.clock() - self.wait_s)
+            ready = (times <= newest) | (times < now - self.wait_s)
             poses = headset.at(times)
         datums = [d for d, r in zip(self._pending, ready, strict=True) if r]
         self._pending = [d for d, r in zip(self._pending, ready, strict=True) if not r]
@@ -236,7 +245,7 @@ class PupilGaze:
         client = self.client
         return {"received": client.received, "below_confidence": client.below_confidence, "bad": client.bad_messages,
                 "dropped": client.dropped, "reconnects": client.reconnects, "held": client.held,
-                "unplaced": self.unplaced}
+                "unplaced": self.unplaced, "ahead": self.ahead}
 
 
 def _no_gaze() -> GazeSamples:

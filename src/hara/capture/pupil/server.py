@@ -6,9 +6,18 @@ Pupil Remote commands answered (as Pupil Capture's ``pupil_remote.py`` does): ``
 (``OK``, nothing happens), a multipart message (``Message forwarded.``, dropped); anything else
 ``Unknown command.``. What clients publish to ``PUB_PORT`` is read and dropped.
 
-The clock: Pupil time = session time of the playback + ``pupil_clock_offset_s``; the playback
-maps the host clock to session time, ``session = first sample + (clock() - start) * speed``
-(at ``speed=0``, as fast as possible, the session time is that of the newest published sample).
+The clock: the playback maps the host clock to session time, ``session = first sample +
+(clock() - start) * speed``, and Pupil's clock runs as a device's does, at the host's rate:
+``Pupil time = first sample + (clock() - start) + pupil_clock_offset_s``; a datum of session time
+``s`` is stamped with the Pupil time at which it is due (at ``speed=1``: ``s +
+pupil_clock_offset_s``; faster, the session's gaze comes closer together in Pupil's time, as the
+stand-in Motive's frames come closer together in arrival). At ``speed=0``, as fast as possible,
+the session time is that of the newest published sample, and Pupil time is session time +
+``pupil_clock_offset_s``.
+
+Pupil Remote answers on a thread of its own (its REP socket is used by that thread alone): making
+the next gaze (a simulated chunk, its datums) takes the playing thread a while, and Pupil
+Capture's Remote answers meanwhile, so a client's clock round trips stay quick.
 """
 
 from __future__ import annotations
@@ -97,6 +106,8 @@ class PupilServer:
         self._host_start_s = 0.0
         self._newest_s = 0.0
         self._thread: threading.Thread | None = None
+        self._answering: threading.Thread | None = None  # Pupil Remote's
+        self._answering_stop = threading.Event()
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._error: BaseException | None = None
@@ -113,11 +124,23 @@ class PupilServer:
 
     def pupil_time_s(self, host_s: float | None = None) -> float:
         """The stand-in's Pupil clock at host time ``host_s`` (now by default), seconds."""
-        return self.session_time_s(host_s) + self.pupil_clock_offset_s
+        return self._pupil_base_s(host_s) + self.pupil_clock_offset_s
+
+    def _pupil_base_s(self, host_s: float | None = None) -> float:
+        if self.speed == 0:
+            return self._newest_s
+        host = self.clock() if host_s is None else host_s
+        return self._session_start_s + (host - self._host_start_s)
+
+    def _pupil_stamp_shift_s(self, session_s: float) -> float:
+        """What moves a datum of session time ``session_s`` to the Pupil time at which it is due."""
+        if self.speed in (0.0, 1.0):
+            return self.pupil_clock_offset_s
+        return self.pupil_clock_offset_s + (session_s - self._session_start_s) * (1.0 / self.speed - 1.0)
 
     @property
     def clock_offset_s(self) -> float:
-        """The true offset from this Pupil clock to the host clock: host = Pupil + offset (at ``speed=1``)."""
+        """The true offset from this Pupil clock to the host clock: host = Pupil + offset (at any speed but 0)."""
         return self._host_start_s - self._session_start_s - self.pupil_clock_offset_s
 
     @property
@@ -180,6 +203,8 @@ class PupilServer:
     def _run(self) -> None:
         context = zmq.Context()
         sockets: list[zmq.Socket[bytes]] = []
+        self._answering = None
+        self._answering_stop.clear()
         try:
             remote, pub, sub = context.socket(zmq.REP), context.socket(zmq.PUB), context.socket(zmq.SUB)
             sockets = [remote, pub, sub]
@@ -201,6 +226,9 @@ class PupilServer:
             self.last_error = error
         finally:
             self._ready.set()
+            self._answering_stop.set()
+            if self._answering is not None:
+                self._answering.join()
             for socket in sockets:
                 socket.close(linger=0)
             context.term()
@@ -210,16 +238,18 @@ class PupilServer:
         upcoming = next(pending, None)
         self._session_start_s = self._newest_s = upcoming[0] if upcoming else 0.0
         self._host_start_s = self.clock()
+        self._answering = threading.Thread(target=self._answer_remote, args=(remote,), name=f"pupil-remote:{self.port}",
+                                           daemon=True)
+        self._answering.start()
         self._ready.set()
         poller = zmq.Poller()
-        poller.register(remote, zmq.POLLIN)
         poller.register(sub, zmq.POLLIN)
         while not self._stop.is_set():
             now_s = self.session_time_s()
             sent = 0
             while upcoming is not None and (self.speed == 0 or upcoming[0] <= now_s) and sent < _BURST:
                 session_s, datum = upcoming
-                pub.send_multipart(encode_gaze(shift_datum(datum, self.pupil_clock_offset_s)))
+                pub.send_multipart(encode_gaze(shift_datum(datum, self._pupil_stamp_shift_s(session_s))))
                 self._newest_s = session_s
                 self.published += 1
                 sent += 1
@@ -230,8 +260,6 @@ class PupilServer:
             else:
                 wait_s = min(_TICK_S, max(0.0, (upcoming[0] - self.session_time_s()) / self.speed))
             events = dict(poller.poll(int(wait_s * 1000)))
-            if remote in events:
-                self._answer(remote)
             if sub in events:
                 while sub.poll(0):
                     sub.recv_multipart()  # notifications from clients: accepted and dropped
@@ -242,6 +270,12 @@ class PupilServer:
             self.skipped += len(batch) - len(datums)
             for datum in datums:
                 yield datum.timestamp_s, datum
+
+    def _answer_remote(self, remote: zmq.Socket[bytes]) -> None:
+        """Pupil Remote's loop (this thread alone uses the REP socket), until the server stops."""
+        while not self._answering_stop.is_set():
+            if remote.poll(int(_TICK_S * 10 * 1000), zmq.POLLIN):
+                self._answer(remote)
 
     def _answer(self, remote: zmq.Socket[bytes]) -> None:
         frames = remote.recv_multipart()
@@ -262,7 +296,7 @@ class PupilServer:
                 target = float(command[2:])
             except ValueError:
                 return f"'{command[2:]}' cannot be converted to float."
-            self.pupil_clock_offset_s = target - self.session_time_s()
+            self.pupil_clock_offset_s = target - self._pupil_base_s()
             return "Timesync successful."
         if command.startswith("t"):
             return repr(self.pupil_time_s())
