@@ -59,15 +59,20 @@ def finite_rows(values: npt.ArrayLike, *, trailing_axes: int = 1) -> NDArray[np.
 def bone_pairs(skeleton: Skeleton) -> NDArray[np.int64]:
     """Joint index pairs of the bones to draw: Motive's upper-body bones the skeleton tracks.
 
+    A joint that a rigid body stands in for (``skeleton.rigid_bodies``: a glove, a marker
+    cluster on the forearm) sits wherever that body's pivot is, not at the joint, so no bone
+    is drawn to it: a line between two such pivots is no limb (it was drawn 1.2 m long).
+
     Returns
     -------
     ndarray of int, shape (B, 2)
-        Indices on the skeleton's joint axis; bones with an untracked joint are left out.
+        Indices on the skeleton's joint axis; bones with an untracked or stand-in joint are left out.
     """
     pairs = [
         (skeleton.joints.index(a), skeleton.joints.index(b))
         for a, b in MOTIVE_UPPER_BODY_BONES
         if a in skeleton.joints and b in skeleton.joints
+        and a not in skeleton.rigid_bodies and b not in skeleton.rigid_bodies
     ]
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
 

@@ -1,7 +1,8 @@
 """A still picture of the scene at one time (matplotlib, headless): ``hara snapshot``.
 
-The 3D scene at time T: object boxes and cylinders in their colours and orientations, the
-skeleton as lines, the hands' (and moving objects') paths over the last second, the gaze
+The 3D scene at time T: object boxes and cylinders in the scene's shapes, sizes and colours,
+each with its name, the skeleton as lines (a joint that a rigid body stands in for as a named
+diamond, with no bones), the hands' (and moving objects') paths over the last second, the gaze
 ray, and the anticipated trajectories in their label colours when predictions are given.
 The title carries the time and the true (and predicted) label in its colour. With a
 ``window_s``, a strip below shows the true against the predicted labels over T +/- window.
@@ -35,10 +36,14 @@ from hara.viz.snapshot_scene import (
     draw_anticipation,
     draw_gaze,
     draw_ghosts,
+    draw_names,
     draw_objects,
     draw_skeleton,
+    draw_stand_ins,
     draw_trails,
+    object_names,
     set_view,
+    stand_in_names,
     trail_paths,
     view_box,
 )
@@ -238,9 +243,11 @@ def render_snapshot(
     draw_objects(ax, recording, frame, low, high)
     draw_trails(ax, trails)
     draw_skeleton(ax, recording, frame, actor_color)
+    draw_stand_ins(ax, recording, frame, actor_color, low, high)
     draw_gaze(ax, recording, frame, low, high)
     draw_anticipation(ax, futures)
     set_view(ax, low, high, camera_azimuth_deg(recording, frame, trail_s))
+    draw_names(ax, object_names(recording, frame, low, high) + stand_in_names(recording, frame, actor_color, low, high))
     handles, labels = ax.get_legend_handles_labels()
     if trail_s > 0:
         handles.append(Line2D([], [], color=actor_color, alpha=0.35, linewidth=3.0))

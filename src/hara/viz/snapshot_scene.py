@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib import patheffects
-from mpl_toolkits.mplot3d import Axes3D
+from matplotlib.transforms import Bbox
+from mpl_toolkits.mplot3d import Axes3D, proj3d
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from numpy.typing import NDArray
 
@@ -260,16 +261,27 @@ def draw_trails(ax: Axes3D, paths: list[Path3D]) -> None:
                                              linewidths=path.width, label=path.label), autolim=False)
 
 
+def stand_in_mask(recording: Recording) -> NDArray[np.bool_]:
+    """Per joint, whether a rigid body stands in for it (``skeleton.rigid_bodies``), shape (J,)."""
+    skeleton = recording.scene.skeleton
+    return np.array([joint in skeleton.rigid_bodies for joint in skeleton.joints], dtype=bool)
+
+
 def draw_skeleton(ax: Axes3D, recording: Recording, frame: int, color: tuple[float, float, float]) -> None:
-    """Bones as thick lines, joints as dots, the head as a ball, the hands ringed."""
+    """Bones as thick lines, joints as dots, the head as a ball, the hands ringed.
+
+    Stand-in joints (rigid bodies) get no bones and no dot here: :func:`draw_stand_ins`
+    draws them as what they are.
+    """
     segments = bone_segments(recording.joint_poses[frame], bone_pairs(recording.scene.skeleton))
     keep = np.isfinite(segments).all(axis=(1, 2))
     if keep.any():
         ax.add_collection3d(Line3DCollection(segments[keep], colors=[color], linewidths=4.5), autolim=False)
     joints = recording.joint_poses[frame, :, :3]
     finite = finite_rows(joints)
-    if finite.any():
-        ax.scatter(*joints[finite].T, s=22, color=[color], depthshade=False)
+    dots = finite & ~stand_in_mask(recording)
+    if dots.any():
+        ax.scatter(*joints[dots].T, s=22, color=[color], depthshade=False)
     skeleton = recording.scene.skeleton
     head = skeleton.index(skeleton.head)
     if head is not None and finite[head]:
@@ -277,6 +289,105 @@ def draw_skeleton(ax: Axes3D, recording: Recording, frame: int, color: tuple[flo
     hands = [i for i in _hand_indices(recording) if finite[i]]
     if hands:
         ax.scatter(*joints[hands].T, s=90, facecolors="white", edgecolors=[color], linewidths=2.5, depthshade=False)
+
+
+#: Object names are written this far above the object's highest corner, metres.
+_NAME_LIFT_M = 0.03
+#: A name that would cover an earlier one moves up by its height this many times at most.
+_NAME_TRIES = 6
+_NAME_STYLE: dict[str, object] = {
+    "fontsize": 10, "ha": "center", "va": "bottom", "zorder": 20,
+    "path_effects": [patheffects.withStroke(linewidth=3.0, foreground="white")],
+}
+
+
+@dataclass(frozen=True)
+class Name3D:
+    """A text to write at a point of the scene, in a colour."""
+
+    text: str
+    anchor: NDArray[np.float64]
+    color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _inside(point: NDArray[np.float64], low: NDArray[np.float64], high: NDArray[np.float64]) -> bool:
+    return bool(np.all(point >= low) and np.all(point <= high))
+
+
+def object_names(recording: Recording, frame: int, low: NDArray[np.float64], high: NDArray[np.float64]
+                 ) -> list[Name3D]:
+    """Each tracked object's name above its box, inside the view.
+
+    An object whose top lies above the view (a long cue stick) gets its name at the view's
+    top over its centre; a table whose centre lies outside the view gets it over the part
+    of its top the view shows.
+    """
+    names = []
+    for index, obj in enumerate(recording.scene.objects):
+        pose = recording.object_poses[frame, index]
+        if not np.all(np.isfinite(pose)):
+            continue
+        anchor = np.array([pose[0], pose[1], box_corners(pose, obj.size)[:, 2].max() + _NAME_LIFT_M])
+        if _inside(pose[:3], low, high):
+            anchor = np.clip(anchor, low, high)
+        elif not _inside(anchor, low, high):
+            top = clip_polygon_to_box(box_face_polygons(pose, obj.size)[5], low, high)
+            if top.shape[0] < 3:
+                continue
+            anchor = np.array([*top[:, :2].mean(axis=0), top[:, 2].max() + _NAME_LIFT_M])
+            if not _inside(anchor, low, high):
+                continue
+        names.append(Name3D(obj.name, anchor))
+    return names
+
+
+def _stand_ins_in_view(recording: Recording, frame: int, low: NDArray[np.float64], high: NDArray[np.float64]
+                       ) -> NDArray[np.bool_]:
+    joints = recording.joint_poses[frame, :, :3]
+    return stand_in_mask(recording) & finite_rows(joints) & np.all((joints >= low) & (joints <= high), axis=1)
+
+
+def stand_in_names(recording: Recording, frame: int, color: tuple[float, float, float],
+                   low: NDArray[np.float64], high: NDArray[np.float64]) -> list[Name3D]:
+    """"RHand (stand-in)" over each stand-in joint the view shows."""
+    joints = recording.joint_poses[frame, :, :3]
+    shown = _stand_ins_in_view(recording, frame, low, high)
+    return [Name3D(f"{recording.scene.skeleton.joints[i]} (stand-in)", joints[i] + [0.0, 0.0, _NAME_LIFT_M],
+                   _darker(color, 0.7)) for i in np.flatnonzero(shown)]
+
+
+def draw_names(ax: Axes3D, names: list[Name3D]) -> None:
+    """Write the names where their anchors appear, each moved up until it covers no earlier one.
+
+    Call it after :func:`set_view`: names are placed in the picture's plane (2D annotations
+    at the projected anchors), so what one name would cover is known.
+    """
+    if not names:
+        return
+    renderer = ax.figure.canvas.get_renderer()  # type: ignore[attr-defined]
+    anchors = np.array([name.anchor for name in names])
+    x, y, _ = proj3d.proj_transform(anchors[:, 0], anchors[:, 1], anchors[:, 2], ax.get_proj())
+    placed: list[Bbox] = []
+    for name, xy in zip(names, np.column_stack([x, y]), strict=True):
+        text = ax.annotate(name.text, xy=tuple(xy), xycoords="data", xytext=(0.0, 0.0), textcoords="offset points",
+                           color=name.color, **_NAME_STYLE)  # type: ignore[arg-type]
+        for _ in range(_NAME_TRIES):
+            box = text.get_window_extent(renderer)
+            if not any(box.overlaps(other) for other in placed):
+                break
+            text.set_position((0.0, text.get_position()[1] + box.height * 72.0 / ax.figure.dpi))
+        placed.append(text.get_window_extent(renderer))
+
+
+def draw_stand_ins(ax: Axes3D, recording: Recording, frame: int, color: tuple[float, float, float],
+                   low: NDArray[np.float64], high: NDArray[np.float64]) -> None:
+    """Joints that a rigid body stands in for: a white diamond at the body's pivot (named by
+    :func:`stand_in_names`)."""
+    joints = recording.joint_poses[frame, :, :3]
+    shown = _stand_ins_in_view(recording, frame, low, high)
+    if shown.any():
+        ax.scatter(*joints[shown].T, s=120, marker="D", facecolors="white", edgecolors=[color], linewidths=2.5,
+                   depthshade=False, label="joint stand-ins (rigid bodies)")
 
 
 def draw_gaze(ax: Axes3D, recording: Recording, frame: int, low: NDArray[np.float64], high: NDArray[np.float64]) -> None:
