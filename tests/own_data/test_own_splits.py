@@ -232,3 +232,16 @@ def test_gridsearch_and_anticipate_take_train_and_test(takes, capsys, tmp_path):
     assert anticipated["inputs"][0]["role"] == "test" and anticipated["inputs"][0]["gaze"] is False
     assert "split: files (--train / --test files); train 2 sessions" in out
     assert "Data: split: files" in (tmp_path / "a" / "anticipation.md").read_text()
+
+
+def test_evaluate_with_data_tests_on_the_sessions_the_model_did_not_train_on(takes, capsys, tmp_path):
+    model = tmp_path / "m.hara-model"
+    code, _, err = run_cli(capsys, "train", "--model", "hgb", "--data", takes, "--test", takes / "take3.h5",
+                           "--out", model, *cache(takes))
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "evaluate", "--model", model, "--data", takes, "--json", tmp_path / "e.json",
+                           *cache(takes))
+    assert code == 0, err
+    how = json.loads((tmp_path / "e.json").read_text())["split"]
+    assert how["split"] == "files" and how["test"]["sessions"] == ["take3"]
+    assert how["train"]["sessions"] == ["take0", "take1", "take2"]

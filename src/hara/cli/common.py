@@ -99,9 +99,9 @@ def load_split(data: Sequence[Path], *, split: str | None, train_fraction: float
                              "leave out --split and --validation.")
     chosen = split or str(how.get("split", "time"))
     if chosen == FILES_SPLIT and not (train or test or split):
-        # The model's --train / --test files: --data, when given, replaces its test files.
-        train, test = tuple(how.get("train_paths", ())), tuple(str(d) for d in data) or tuple(how.get("test_paths", ()))
-        data = ()
+        # The model's --train / --test files; with --data, its sessions other than the training ones test.
+        train = tuple(how.get("train_paths", ()))
+        test = () if data else tuple(how.get("test_paths", ()))
     elif chosen == FILES_SPLIT:
         chosen = "time"
     if not (data or train or test):
