@@ -302,7 +302,10 @@ def untracked_zero_quaternions(poses: NDArray[np.float64]) -> NDArray[np.float64
     A quaternion of zeros is no rotation; motion-capture exports write it for a body they
     lost, so it means "not tracked", like NaN.
     """
-    zero = ~np.any(poses[..., 3:7] != 0.0, axis=-1)
+    w_zero = poses[..., 6] == 0.0  # rare in tracked data: the other components are compared only then
+    if not w_zero.any():
+        return poses
+    zero = w_zero & (poses[..., 3] == 0.0) & (poses[..., 4] == 0.0) & (poses[..., 5] == 0.0)
     if zero.any():
         poses = poses.copy()
         poses[zero] = np.nan
