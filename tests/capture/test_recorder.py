@@ -111,6 +111,23 @@ def test_gaze_waits_for_the_headset_pose_and_goes_through_it(tmp_path):
     assert back.gaze.origins[1, 0] == pytest.approx(expected, abs=1e-6)
 
 
+def test_gaze_stamped_before_what_was_written_is_dropped_and_counted(tmp_path):
+    recording = make_recording(frames=240)
+    clock_now = [100.0]
+    writer = RecordingWriter(tmp_path / "o.h5", recording.scene, source="test")
+    mocap = ListMocap(recording, clock=lambda: clock_now[0], for_s=1.0)
+    # The clock offset was measured again between the second and third sample, 2 ms earlier.
+    gaze = ListGaze(np.array([99.9, 100.300, 100.305, 100.3035, 100.309, 100.314]))
+    recorder = Recorder(writer, mocap, gaze, clock=lambda: clock_now[0])
+    recorder.step()
+    clock_now[0] = 100.5
+    recorder.step()
+    writer.close()
+    back = read_recording(tmp_path / "o.h5")
+    np.testing.assert_allclose(back.gaze.times_s, [0.300, 0.305, 0.309, 0.314], atol=1e-9)
+    assert recorder.status.gaze_out_of_order == 1 and recorder.status.gaze_samples == 4  # 99.9: before the start
+
+
 def test_headset_track_keeps_only_recent_poses():
     track = HeadsetTrack(keep_s=1.0, max_gap_s=0.05)
     times = np.arange(0.0, 3.0, 0.01)

@@ -174,6 +174,8 @@ class RecorderStatus:
     gaze_rate_hz : float
         Gaze samples per second over the last second.
     mocap_alive, gaze_alive : bool
+    gaze_out_of_order : int
+        Gaze samples not written because they were stamped before one already written.
     """
 
     elapsed_s: float = 0.0
@@ -185,6 +187,7 @@ class RecorderStatus:
     gaze_rate_hz: float = 0.0
     mocap_alive: bool = True
     gaze_alive: bool | None = None
+    gaze_out_of_order: int = 0
 
     def line(self) -> str:
         """One line for a terminal."""
@@ -197,6 +200,12 @@ class RecorderStatus:
             worst = sorted(self.tracked.items(), key=lambda kv: kv[1])[:3]
             parts.append("tracked " + ", ".join(f"{name} {100 * share:.0f} %" for name, share in worst))
         return " | ".join(parts)
+
+
+def _gaze_rows(samples: GazeSamples, rows: NDArray[np.bool_]) -> GazeSamples:
+    device = None if samples.device_times_s is None else samples.device_times_s[rows]
+    return GazeSamples(samples.host_times_s[rows], samples.origins[rows], samples.far_points[rows],
+                       samples.confidence[rows], device)
 
 
 class Recorder:
@@ -229,6 +238,7 @@ class Recorder:
         self._recent_tracked = np.zeros((0, len(writer.scene.objects)), dtype=bool)
         self._recent_gaze = np.zeros(0)
         self._last_time_s = -np.inf
+        self._last_gaze_s = -np.inf
 
     @property
     def scene(self) -> Scene:
@@ -258,14 +268,18 @@ class Recorder:
         if self.gaze is not None:
             samples = self.gaze.poll(self.track)
             if len(samples):
-                after = samples.host_times_s >= self.start_s  # no backlog from before the start
-                samples = GazeSamples(*(None if part is None else part[after] for part in (
-                    samples.host_times_s, samples.origins, samples.far_points, samples.confidence,
-                    samples.device_times_s)))  # type: ignore[arg-type]
-            if len(samples):
                 times = samples.host_times_s - self.start_s
+                # Gaze times never decrease in the file: a sample stamped before one already written (the clock
+                # offset was measured again, a little earlier) is dropped and counted; so is the backlog from
+                # before the start, uncounted.
+                before = np.maximum.accumulate(np.concatenate([[self._last_gaze_s], times]))[:-1]
+                self.status.gaze_out_of_order += int(np.count_nonzero((times < before) & (times >= 0.0)))
+                keep = (times >= before) & (times >= 0.0)
+                samples, times = _gaze_rows(samples, keep), times[keep]
+            if len(samples):
                 self.writer.append_gaze(times, samples.origins, samples.far_points, samples.confidence,
                                         device_times_s=samples.device_times_s)
+                self._last_gaze_s = float(times[-1])
                 self.status.gaze_samples += len(samples)
                 self._recent_gaze = np.concatenate([self._recent_gaze, times])
                 taken += len(samples)
