@@ -42,6 +42,13 @@ def test_a_scene_with_a_key_given_twice_is_refused(tmp_path: Path, capsys: pytes
         "scene.yaml, line 3: the key '3' is given twice, on lines 2 and 3.")
 
 
+def test_a_scene_nested_deeply_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("objects: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    assert refused(capsys, "scene", "check", str(scene)).endswith(
+        "scene.yaml, line 1: lists and mappings nest deeper than 64 levels.")
+
+
 @pytest.mark.parametrize("rate", ["-120", "0", "nan", "inf"])
 def test_a_motive_header_rate_that_is_not_positive_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               rate: str) -> None:

@@ -118,6 +118,8 @@ DAMAGES: dict[str, tuple[Damage, str]] = {
     "float format version": (set_attribute("format_version", 1.0),
                              r"its 'format_version' attribute must be an integer"),
     "numeric scene": (set_attribute("scene_yaml", 3), r"its 'scene_yaml' attribute must be a string"),
+    "deep scene": (set_attribute("scene_yaml", "objects: " + nested(100_000)),
+                   r"\(scene\), line 1: lists and mappings nest deeper than 64 levels"),
     "numeric source": (set_attribute("source", 7), r"its 'source' attribute must be a string"),
     "nan start time": (set_attribute("start_time_unix", np.nan),
                        r"its 'start_time_unix' attribute must be a finite number"),
@@ -179,7 +181,7 @@ DAMAGES: dict[str, tuple[Damage, str]] = {
 def test_damaged_content_is_refused_naming_file_and_dataset(damaged: Callable[[Damage], Path], case: str) -> None:
     damage, message = DAMAGES[case]
     path = damaged(damage)
-    with pytest.raises(HaraInputError, match=rf"damaged.h5: .*{message}") as raised:
+    with pytest.raises(HaraInputError, match=rf"damaged.h5\b.*{message}") as raised:
         read_recording(path)
     assert "\n" not in str(raised.value)
 
