@@ -14,6 +14,7 @@ included), in that order.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -128,25 +129,45 @@ class _Steps:
     finite: NDArray[np.bool_]  # (T, B): the pose is finite
     speed_m_s: NDArray[np.float64]  # (T, B): NaN where there is no step into the frame
     same: NDArray[np.bool_]  # (T, B): the pose equals the previous frame's, both finite
-    last_finite: NDArray[np.int64] | None  # (B, T): last finite frame at or before t; None: all finite
+    finite_keys: NDArray[np.int64] | None  # sorted body * T + frame of every finite pose; None: all finite
 
     def previous(self, frames: NDArray[np.int64], bodies: NDArray[np.int64]) -> NDArray[np.int64]:
         """The previous tracked frame of each (frame, body), -1 when there is none."""
-        if self.last_finite is None:
+        if self.finite_keys is None:
             return frames - 1
-        return self.last_finite[bodies, np.maximum(frames - 1, 0)] * (frames > 0) - (frames == 0)
+        count = self.finite.shape[0]
+        where = np.searchsorted(self.finite_keys, bodies * count + frames) - 1
+        key = self.finite_keys[np.maximum(where, 0)]
+        return np.where((where >= 0) & (key // count == bodies), key % count, -1)
 
 
-def _steps(times_s: NDArray[np.float64], poses: NDArray[np.float64]) -> _Steps:
-    """One pass over the poses, block by block: tracked, speeds and repeats.
+class _Tracks:
+    """The poses of several groups of bodies (objects, joints) read as one (T, B, 7) array, uncopied."""
 
-    Most steps go from one frame to the next; only the first sample after an untracked
-    stretch looks back further, gathered separately.
-    """
+    def __init__(self, groups: list[NDArray[np.float64]]) -> None:
+        self.groups = groups
+        self.starts = np.cumsum([0] + [g.shape[1] for g in groups])
+
+    def rows(self, frames: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Every body's pose at ``frames``, shape (F, B, 7)."""
+        return np.concatenate([g[frames] for g in self.groups], axis=1)
+
+    def at(self, frames: NDArray[np.int64], bodies: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The pose of each (frame, body) pair, shape (K, 7)."""
+        out = np.empty((frames.size, 7))
+        group = np.searchsorted(self.starts, bodies, side="right") - 1
+        for index, poses in enumerate(self.groups):
+            mine = group == index
+            out[mine] = poses[frames[mine], bodies[mine] - self.starts[index]]
+        return out
+
+
+def _frame_steps(times_s: NDArray[np.float64], poses: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """One pass over one group's poses, block by block: tracked, and the speed from the frame before."""
     count, n_bodies = poses.shape[:2]
     finite = np.zeros((count, n_bodies), dtype=bool)
     speed = np.full((count, n_bodies), np.nan)
-    same = np.zeros((count, n_bodies), dtype=bool)
     for first in range(0, count, _BLOCK_FRAMES):
         block = slice(first, min(first + _BLOCK_FRAMES, count))
         finite[block] = np.isfinite(poses[block] @ _ONES7)  # NaN and inf propagate through the sum
@@ -156,29 +177,38 @@ def _steps(times_s: NDArray[np.float64], poses: NDArray[np.float64]) -> _Steps:
         delta = poses[start:block.stop, :, :3] - poses[start - 1 : block.stop - 1, :, :3]
         elapsed = (times_s[start:block.stop] - times_s[start - 1 : block.stop - 1])[:, None]
         speed[start:block.stop] = np.sqrt(np.einsum("tbi,tbi->tb", delta, delta)) / elapsed
+    return finite, speed
+
+
+def _steps(times_s: NDArray[np.float64], tracks: _Tracks) -> _Steps:
+    """Tracked, speeds and repeats of every body.
+
+    Most steps go from one frame to the next; only the first sample after an untracked
+    stretch looks back further, gathered separately.
+    """
+    parts = [_frame_steps(times_s, poses) for poses in tracks.groups]
+    finite = np.concatenate([p[0] for p in parts], axis=1)
+    speed = np.concatenate([p[1] for p in parts], axis=1)
     # a repeated pose has a zero step first: compare the rotations of those few only
+    same = np.zeros_like(finite)
     frames, bodies = np.nonzero(speed == 0.0)
-    same[frames, bodies] = (poses[frames, bodies, 3:] == poses[frames - 1, bodies, 3:]).all(axis=-1)
+    same[frames, bodies] = (tracks.at(frames, bodies)[:, 3:] == tracks.at(frames - 1, bodies)[:, 3:]).all(axis=-1)
     if finite.all():
         return _Steps(finite, speed, same, None)
-    frame_index = np.arange(count, dtype=np.int64)
-    last_finite = np.maximum.accumulate(np.where(finite.T, frame_index[None, :], -1), axis=1)
-    steps = _Steps(finite, speed, same, last_finite)
+    # NaN propagates: the speed into and out of an untracked frame is already NaN
+    steps = _Steps(finite, speed, same, np.flatnonzero(finite.T).astype(np.int64))
     resumed = np.zeros_like(finite)
     resumed[1:] = finite[1:] & ~finite[:-1]
     frames, bodies = np.nonzero(resumed)
     back = steps.previous(frames, bodies)
     known = back >= 0
     frames, bodies, back = frames[known], bodies[known], back[known]
-    delta = poses[frames, bodies, :3] - poses[back, bodies, :3]
-    speed[~finite] = np.nan
-    speed[resumed] = np.nan
+    delta = tracks.at(frames, bodies)[:, :3] - tracks.at(back, bodies)[:, :3]
     speed[frames, bodies] = np.linalg.norm(delta, axis=-1) / (times_s[frames] - times_s[back])
-    same &= finite
     return steps
 
 
-def _landings(times_s: NDArray[np.float64], positions: NDArray[np.float64], steps: _Steps,
+def _landings(times_s: NDArray[np.float64], tracks: _Tracks, steps: _Steps,
               threshold: float) -> NDArray[np.bool_]:
     """Frames a jump landed on, leaving out the frame after a one-frame glitch (the jump back).
 
@@ -193,7 +223,7 @@ def _landings(times_s: NDArray[np.float64], positions: NDArray[np.float64], step
     before = steps.previous(prev, bodies)
     known = before >= 0
     frames, bodies, before = frames[known], bodies[known], before[known]
-    distance = np.linalg.norm(positions[frames, bodies] - positions[before, bodies], axis=-1)
+    distance = np.linalg.norm(tracks.at(frames, bodies)[:, :3] - tracks.at(before, bodies)[:, :3], axis=-1)
     back = distance <= threshold * (times_s[frames] - times_s[before])
     jumped[frames[back], bodies[back]] = False
     return jumped
@@ -228,7 +258,7 @@ def _frozen_repeats(same: NDArray[np.bool_], min_frames: int
     return repeats, run_body.astype(np.int64), run_first.astype(np.int64), run_last.astype(np.int64)
 
 
-def _id_swaps(times_s: NDArray[np.float64], positions: NDArray[np.float64], finite: NDArray[np.bool_],
+def _id_swaps(times_s: NDArray[np.float64], tracks: _Tracks, finite: NDArray[np.bool_],
               speed_m_s: NDArray[np.float64], threshold: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Pairs of bodies that jumped in the same step into each other's previous position.
 
@@ -244,7 +274,7 @@ def _id_swaps(times_s: NDArray[np.float64], positions: NDArray[np.float64], fini
     for chunk in np.array_split(candidates, max(1, -(-candidates.size // _SWAP_CHUNK))):
         if chunk.size == 0:
             continue
-        now, before = positions[chunk], positions[chunk - 1]  # (C, B, 3)
+        now, before = tracks.rows(chunk)[..., :3], tracks.rows(chunk - 1)[..., :3]  # (C, B, 3)
         reach = threshold * (times_s[chunk] - times_s[chunk - 1])[:, None, None]
         # cross[c, a, b]: body a now lies within reach of where body b was one frame before
         cross = np.linalg.norm(now[:, :, None, :] - before[:, None, :, :], axis=-1) <= reach
@@ -260,7 +290,7 @@ def _id_swaps(times_s: NDArray[np.float64], positions: NDArray[np.float64], fini
 
 def track_quality(
     times_s: npt.ArrayLike,
-    poses: npt.ArrayLike,
+    poses: npt.ArrayLike | Sequence[npt.ArrayLike],
     names: tuple[str, ...],
     kinds: tuple[str, ...],
     *,
@@ -273,8 +303,9 @@ def track_quality(
     ----------
     times_s : array_like, shape (T,)
         Frame times, seconds, increasing.
-    poses : array_like, shape (T, B, 7)
+    poses : array_like, shape (T, B, 7), or a list of such arrays (T, B_i, 7)
         Position (m) and quaternion (x, y, z, w) per frame and body; NaN where untracked.
+        A list (objects, joints) is read as the bodies of all its arrays in order, uncopied.
     names, kinds : tuple of str, length B
         Each body's name and kind ("object" or "joint").
     speed_threshold_m_s : float
@@ -288,14 +319,14 @@ def track_quality(
     QualityReport
     """
     times = np.asarray(times_s, dtype=np.float64)
-    data = np.asarray(poses, dtype=np.float64)
-    count, n_bodies = data.shape[0], data.shape[1]
-    positions = data[..., :3]
-    steps = _steps(times, data)
+    groups = list(poses) if isinstance(poses, (list, tuple)) else [poses]
+    tracks = _Tracks([np.asarray(g, dtype=np.float64) for g in groups])
+    count, n_bodies = times.size, int(tracks.starts[-1])
+    steps = _steps(times, tracks)
     finite = steps.finite
-    landings = _landings(times, positions, steps, speed_threshold_m_s)
+    landings = _landings(times, tracks, steps, speed_threshold_m_s)
     repeats, run_body, run_first, run_last = _frozen_repeats(steps.same, frozen_min_frames)
-    swap_a, swap_b = _id_swaps(times, positions, finite, steps.speed_m_s, speed_threshold_m_s)
+    swap_a, swap_b = _id_swaps(times, tracks, finite, steps.speed_m_s, speed_threshold_m_s)
     plausible = finite & ~landings & ~repeats
 
     jumps = (steps.speed_m_s > speed_threshold_m_s).sum(axis=0)
@@ -330,7 +361,7 @@ def recording_quality(recording: Recording, **thresholds: Any) -> QualityReport:
     Keyword arguments (``speed_threshold_m_s``, ``frozen_min_frames``) pass through.
     """
     scene = recording.scene
-    poses = np.concatenate([recording.object_poses, recording.joint_poses], axis=1)
+    poses = [recording.object_poses, recording.joint_poses]
     names = (*scene.object_names, *scene.skeleton.joints)
     kinds = ("object",) * len(scene.objects) + ("joint",) * len(scene.skeleton.joints)
     return track_quality(recording.times_s, poses, names, kinds, **thresholds)
