@@ -33,7 +33,8 @@ def features(
     the names of all columns (e.g. gaze1.props.movable, lhand3.ref2.dist.d500), with the
     columns that form the 432 vector without gaze. Read it with
     hara.features.store.read_feature_file. A session's features are cached and computed
-    again only when its file or the feature version changes.
+    again only when its file or the feature version changes. Warns in one line when fewer
+    than half of all values are valid (untracked hands or objects, no gaze).
     """
     from tqdm import tqdm
 
