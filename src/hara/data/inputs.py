@@ -6,6 +6,8 @@ kind         inputs (one row per sample time)        computed by             rea
 ``svm684``   :class:`~hara.features.SvmFeatures`    :func:`svm_features`    1.0 s
 ``svm432``   the same without gaze (432 columns)     ``gaze=False``          1.0 s
 ``sequence`` :class:`~hara.features.SequenceInputs` :func:`sequence_inputs` 1.0 s
+``relations`` a column per relation of the scene     :func:`relation_features` 1.0 s
+``positions`` positions and 0.25 s velocities        ``kind="positions"``     1.0 s
 ===========  =====================================  ======================  ========
 
 An :class:`InputKind` knows how to compute its inputs from a recording at sample times
@@ -33,6 +35,7 @@ import numpy.typing as npt
 
 from hara.errors import HaraInputError
 from hara.features.frames import LAGS_S
+from hara.features.relations import RELATION_LAGS_S, relation_features
 from hara.features.schema import FEATURE_VERSION, FeatureSchema, svm_schema
 from hara.features.sequences import SEQUENCE_STEP_S, SEQUENCE_STEPS, SequenceInputs, sequence_inputs
 from hara.features.svm import SvmFeatures, svm_features
@@ -175,9 +178,33 @@ class SequenceKind(InputKind):
                          joint_names=tuple(inputs.joint_names), steps=int(inputs.step_times_s.shape[1]))
 
 
+class RelationKind(InputKind):
+    """A vector with a column for every hand-object and object-object relation of the scene
+    (``relations``), or the plain baseline's positions and velocities (``positions``); see
+    :mod:`hara.features.relations`. The columns depend on the scene; the model file keeps them."""
+
+    reach_s = max(RELATION_LAGS_S)
+
+    def __init__(self, name: str, summary: str) -> None:
+        self.name = name
+        self.summary = summary
+
+    def compute(self, recording: Recording, sample_times_s: npt.ArrayLike) -> SvmFeatures:
+        return relation_features(recording, sample_times_s, kind=self.name).as_float32()
+
+    def accepts(self, inputs: object) -> bool:
+        return isinstance(inputs, SvmFeatures) and inputs.schema.name == self.name
+
+    def spec_of(self, inputs: ModelInputs) -> InputSpec:
+        assert isinstance(inputs, SvmFeatures)
+        return InputSpec(kind=self.name, feature_version=inputs.schema.version, schema=inputs.schema)
+
+
 SVM684 = SvmKind(gaze=True)
 SVM432 = SvmKind(gaze=False)
 SEQUENCE = SequenceKind()
+RELATIONS = RelationKind("relations", "every hand-object and object-object relation and its changes over 0.25-1 s")
+POSITIONS = RelationKind("positions", "hand and object positions and their 0.25 s velocities (the plain baseline)")
 
 _KINDS: dict[str, InputKind] = {}
 
@@ -197,7 +224,7 @@ def register_input_kind(kind: InputKind) -> InputKind:
     return kind
 
 
-for _kind in (SVM684, SVM432, SEQUENCE):
+for _kind in (SVM684, SVM432, SEQUENCE, RELATIONS, POSITIONS):
     register_input_kind(_kind)
 
 

@@ -8,6 +8,8 @@ name                input kind   model
 ``svm_proba``       svm684       the SVC with per-class sigmoid (Platt) calibration: probabilities
 ``svm_nogaze``      svm432       ``svm`` on the vector without gaze (the thesis's baseline)
 ``hgb``             svm684       histogram gradient-boosted trees (not in the thesis)
+``hgb_relations``   relations    ``hgb`` on every hand-object and object-object relation of the scene
+``baseline``        positions    ``hgb`` on hand and object positions and 0.25 s velocities (plain baseline)
 ``lstm*``           sequence     the LSTMs (issue 7: ``lstm``, ``lstm_structural``, ...), with torch
 ==================  ===========  =================================================================
 

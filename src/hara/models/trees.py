@@ -10,13 +10,13 @@ probabilities (softmax of the summed leaf values).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.data.inputs import SVM684, ModelInputs
+from hara.data.inputs import POSITIONS, RELATIONS, SVM684, InputKind, ModelInputs
 from hara.errors import HaraInputError
 from hara.features.svm import SvmFeatures
 from hara.models.base import ModelState, ProgressCallback, Recognizer, register
@@ -143,7 +143,7 @@ class HgbRecognizer(Recognizer):
         8 s against 59 s); on an idle machine more threads help somewhat.
     """
 
-    input_kind = SVM684
+    input_kind: ClassVar[InputKind] = SVM684
     score_kind = "probability"
 
     def __init__(self, *, max_iter: int = 100, learning_rate: float = 0.1, max_leaf_nodes: int = 31,
@@ -280,3 +280,20 @@ def _tree_arrays(estimator: Any) -> dict[str, NDArray[Any]]:
     arrays["roots"] = np.array(roots, dtype=np.int64)
     arrays["tree_class"] = np.array(tree_class, dtype=np.int64)
     return arrays
+
+
+@register("hgb_relations")
+class HgbRelationsRecognizer(HgbRecognizer):
+    """``hgb`` on the ``relations`` vector: every hand-object and object-object relation of the
+    scene and its changes (:mod:`hara.features.relations`), for scenes the 684 vector's slots
+    fit badly (few objects, no gaze). Same parameters as ``hgb``."""
+
+    input_kind = RELATIONS
+
+
+@register("baseline")
+class BaselineRecognizer(HgbRecognizer):
+    """The plain baseline: ``hgb`` on hand and object positions and their 0.25 s velocities
+    (the ``positions`` vector), to show how far the other models' features are ahead of it."""
+
+    input_kind = POSITIONS
