@@ -343,6 +343,7 @@ def main() -> None:
                         help="A pre-labeled boundary this close to a true one is kept as it is, seconds "
                              "(0: every boundary is put exactly on the true one).")
     parser.add_argument("--skip-counts", action="store_true", help="Leave out the edit counts (they train a model).")
+    parser.add_argument("--scrub-only", action="store_true", help="Only the scrubbing redraws (no opening, edits, save).")
     args = parser.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
 
@@ -353,6 +354,12 @@ def main() -> None:
           f"{app.platformName()}, Python {platform.python_version()}")
     path = long_session(args.cache, args.minutes)
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (1, 5, 15 min) before the runs")
+    if args.scrub_only:
+        scrub = bench_scrub(app, path, args.view, args.runs)
+        print(f"scrubbing redraws {statistics.median(scrub['scrub']):.1f} /s, runs "
+              f"{', '.join(f'{v:.1f}' for v in scrub['scrub'])}; CPU {statistics.median(scrub['scrub_cpu_ms']):.1f} ms "
+              f"per redraw; {scrub['view']} view; load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} after")
+        return
     read = bench_read(path, args.runs)
     opened = bench_open(app, path, args.view, args.runs)
     scrub = bench_scrub(app, path, args.view, args.runs)
