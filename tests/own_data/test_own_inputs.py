@@ -61,14 +61,29 @@ def test_gridsearch_and_learning_curve_refuse_hands_without_stand_ins(lab, capsy
     assert code == 2 and err.splitlines()[-1] == refusal(kind="svm432", model="svm_nogaze", role="training")
 
 
-def test_evaluate_and_anticipate_refuse_test_data_whose_hands_are_lost(lab, good_model, capsys):
-    test = ["--train", lab / "good" / "take0.h5", "--test", str(lab / "lost" / "*.h5"), "--cache-dir", lab / "cache"]
-    code, _, err = run_cli(capsys, "evaluate", "--model", good_model, *test)
-    assert code == 2 and err.splitlines()[-1] == refusal(kind="svm684", model="svm", role="test")
-    code, _, err = run_cli(capsys, "anticipate", "--model", good_model, *test, "--direct", "none")
+def test_evaluate_and_anticipate_refuse_data_whose_hands_are_never_tracked(lab, good_model, capsys):
+    lost = ["--data", lab / "lost", "--cache-dir", lab / "cache"]
+    code, _, err = run_cli(capsys, "evaluate", "--model", good_model, *lost)
+    assert code == 2 and err.splitlines()[-1] == refusal("svm684", "svm", "test")
+    code, _, err = run_cli(capsys, "anticipate", "--model", good_model, *lost, "--direct", "none")
     assert code == 2
-    assert err.splitlines()[-1] == refusal(kind="svm684", model="svm", role="test").replace(
-        "hara: error: ", f"hara: error: {good_model}: ")
+    assert err.splitlines()[-1] == refusal("svm684", "svm", "test").replace("hara: error: ",
+                                                                           f"hara: error: {good_model}: ")
+
+
+def test_evaluate_and_anticipate_warn_when_only_the_test_data_lost_the_hands(lab, good_model, capsys, tmp_path):
+    split = ["--train", lab / "good" / "take0.h5", "--test", str(lab / "lost" / "*.h5"), "--cache-dir", lab / "cache"]
+    code, _, err = run_cli(capsys, "evaluate", "--model", good_model, *split, "--json", tmp_path / "e.json")
+    assert code == 0, err
+    samples = json.loads((tmp_path / "e.json").read_text())["split"]["test"]["samples"]
+    warning = (f"hara: warning: every svm684 input of svm is missing in the test data ({samples} samples), though not "
+               "elsewhere: the hands (and gaze) were not tracked there; its scores show the model without inputs.")
+    assert warning in err.splitlines()
+    code, _, err = run_cli(capsys, "anticipate", "--model", good_model, *split, "--direct", "none",
+                           "--no-data-driven")
+    assert code == 0, err
+    assert any(line.startswith("hara: warning: every svm684 input of svm is missing in the test data (")
+               for line in err.splitlines())
 
 
 def test_stand_ins_train_and_say_the_data_has_no_gaze(lab, good_model, capsys, tmp_path):

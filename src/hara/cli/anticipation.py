@@ -69,7 +69,9 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
     for path, model in zip(model_files, models, strict=True):
         try:
             model.check_inputs(result.validation)
-            inputs.append(check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test"))
+            # every tenth sample: no sequence inputs at 10 Hz for an evaluation that steps at 1 Hz
+            inputs.append(check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test",
+                                       elsewhere=result.train, every=10))
         except HaraInputError as exc:
             raise HaraInputError(f"{path}: {exc}") from None
     with progress_bar("anticipating", "step") as bar:

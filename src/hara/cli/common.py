@@ -127,12 +127,23 @@ def warn(message: str) -> None:
     click.echo(f"hara: warning: {message}", err=True)
 
 
-def check_inputs(data: Any, *, kind: str, model: str, role: str = "training") -> dict[str, Any]:
+def check_inputs(data: Any, *, kind: str, model: str, role: str = "training", elsewhere: Any = None,
+                 every: int = 1) -> dict[str, Any]:
     """Refuse a model's inputs that are all missing, warn (one line each) when most are or the data
-    has no gaze; returns what reports say about the inputs (kind, valid fraction, gaze, warnings)."""
+    has no gaze; returns what reports say about the inputs (kind, valid fraction, gaze, warnings).
+
+    ``elsewhere`` is the other side of the split (see :func:`hara.data.checks.check_model_inputs`);
+    ``every`` > 1 checks every so many samples only (for inputs not yet computed).
+    """
+    import numpy as np
+
     from hara.data.checks import gaze_missing, input_warnings, valid_fraction
 
-    warnings = input_warnings(data, kind=kind, model=model, role=role)
+    def probe(samples: Any) -> Any:
+        return samples if samples is None or every == 1 else samples.subset(np.arange(0, len(samples), every))
+
+    data, elsewhere = probe(data), probe(elsewhere)
+    warnings = input_warnings(data, kind=kind, model=model, role=role, elsewhere=elsewhere)
     for warning in warnings:
         warn(warning)
     fraction = valid_fraction(data.inputs(kind)) if len(data) else 0.0

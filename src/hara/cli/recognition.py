@@ -118,7 +118,8 @@ def evaluate(model_file: Path, data: tuple[Path, ...], train: tuple[str, ...], t
                         cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
                         trim_background=trim_background, default=model.training_.get("split"))
     model.check_inputs(result.validation)
-    inputs = check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test")
+    inputs = check_inputs(result.validation, kind=model.input_kind.name, model=model.name, role="test",
+                          elsewhere=result.train)
     smoother = smoother_for(result.train) if smoothing else None
     evaluation = run_evaluation(model, result.validation, smoother=smoother, fit_s=model.training_.get("fit_s"))
     _echo_table([evaluation])
@@ -246,7 +247,7 @@ def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test:
     """Learning curve (thesis Figure 6.2): validation macro F1 of models trained on random subsets
     of the training split, mean and standard deviation per subset size."""
     from hara.evaluation.learning import learning_curve
-    from hara.evaluation.report import plot_learning_curve
+    from hara.evaluation.report import data_section, plot_learning_curve
     from hara.models import create
 
     def numbers(text: str, kind: type) -> list[Any]:
@@ -268,8 +269,9 @@ def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test:
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         plot_learning_curve(curve, out_dir / "learning_curve.png")
-        (out_dir / "learning_curve.md").write_text(f"# Learning curve ({model_name})\n\n{curve.table()}\n\n"
-                                                   "![curve](learning_curve.png)\n", encoding="utf-8")
+        (out_dir / "learning_curve.md").write_text(
+            f"# Learning curve ({model_name})\n\n{data_section(result.how, [inputs])}\n\n{curve.table()}\n\n"
+            "![curve](learning_curve.png)\n", encoding="utf-8")
         click.echo(f"wrote {out_dir / 'learning_curve.png'}")
     if json_out is not None:
         write_json(json_out, {"learning_curve": curve.to_dict(), "split": result.how, "inputs": inputs})

@@ -87,7 +87,8 @@ def valid_fraction(inputs: ModelInputs) -> float:
     raise HaraInputError(f"Cannot tell which values of {type(inputs).__name__} inputs are present.")
 
 
-def check_model_inputs(data: Dataset, *, kind: str, model: str, role: str = "training") -> list[str]:
+def check_model_inputs(data: Dataset, *, kind: str, model: str, role: str = "training",
+                       elsewhere: Dataset | None = None) -> list[str]:
     """Refuse inputs of ``kind`` that are all missing; a warning line when most are (> 80 %).
 
     Parameters
@@ -100,6 +101,11 @@ def check_model_inputs(data: Dataset, *, kind: str, model: str, role: str = "tra
         The model's name, for the messages.
     role : str
         What ``data`` is ("training", "test"), for the messages.
+    elsewhere : Dataset, optional
+        The other side of the split (for test data: the training samples). When its inputs
+        are not all missing, inputs that are all missing in ``data`` are a warning: what
+        tracks the hands exists but was lost there, and the scores say what the model makes
+        of no inputs.
 
     Raises
     ------
@@ -110,6 +116,10 @@ def check_model_inputs(data: Dataset, *, kind: str, model: str, role: str = "tra
         return []
     fraction = valid_fraction(data.inputs(kind))
     if fraction == 0.0:
+        if elsewhere is not None and len(elsewhere) and valid_fraction(elsewhere.inputs(kind)) > 0.0:
+            return [f"every {kind} input of {model} is missing in the {role} data ({len(data)} samples), though "
+                    "not elsewhere: the hands (and gaze) were not tracked there; its scores show the model "
+                    "without inputs."]
         what = ("the SVM vector picks its objects by the hands and the gaze, and the data tracks neither"
                 if kind.startswith("svm") else "no object, joint or gaze is tracked at the sample times")
         raise HaraInputError(f"Every {kind} input of {model} is missing in the {role} data ({what}): {STAND_IN_FIX}.")
@@ -130,7 +140,8 @@ def gaze_missing(data: Dataset) -> bool:
     return not bool(vectors.valid[:, gaze_only].any())
 
 
-def input_warnings(data: Dataset, *, kind: str, model: str, role: str = "training") -> list[str]:
+def input_warnings(data: Dataset, *, kind: str, model: str, role: str = "training",
+                   elsewhere: Dataset | None = None) -> list[str]:
     """:func:`check_model_inputs`, and for the SVM vectors a line when the data has no gaze.
 
     Raises
@@ -138,7 +149,7 @@ def input_warnings(data: Dataset, *, kind: str, model: str, role: str = "trainin
     HaraInputError
         As :func:`check_model_inputs`.
     """
-    warnings = check_model_inputs(data, kind=kind, model=model, role=role)
+    warnings = check_model_inputs(data, kind=kind, model=model, role=role, elsewhere=elsewhere)
     if kind in ("svm684", SVM432.name) and gaze_missing(data):
         warnings.append("the data has no gaze: svm and svm_nogaze see the same data (the gaze columns of the "
                         "684 vector are all missing).")
