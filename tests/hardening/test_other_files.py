@@ -62,6 +62,15 @@ def test_a_motive_header_rate_that_is_not_positive_is_refused(tmp_path: Path, ca
     assert len(read_recording(out)) == 4
 
 
+def test_a_carriage_return_inside_a_motive_cell_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = take(tmp_path)
+    lines = path.read_text().splitlines()
+    lines[10] = lines[10].replace(",", ",1\r2", 1)  # garbage no CSV writer makes: Python's reader gives up
+    path.write_text("\n".join(lines) + "\n", newline="")
+    line = refused(capsys, "import", "motive-csv", str(path), "--out", str(tmp_path / "s.h5"))
+    assert "take.csv, line 11: not CSV (new-line character seen in unquoted field" in line
+
+
 @pytest.mark.parametrize("name", ["book.xlsx", "book.csv"])
 def test_a_spreadsheet_read_as_a_table_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                   name: str) -> None:

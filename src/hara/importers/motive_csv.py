@@ -14,8 +14,6 @@ commas, a blank row lost) read the same.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import re
 from dataclasses import dataclass
@@ -39,6 +37,7 @@ from hara.importers.bodies import (
     normalize_quaternions,
     scene_for_bodies,
 )
+from hara.importers.csv_text import csv_rows
 from hara.importers.report import Assumption, ImportReport, ImportResult
 from hara.importers.session import check_frame_times
 from hara.recording import Recording
@@ -198,7 +197,7 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     """
     path = Path(path)
     text = _cells_text(path)
-    rows = list(csv.reader(io.StringIO(text)))
+    rows = csv_rows(text, source=str(path))
     if not rows or not rows[0] or rows[0][0].strip() != "Format Version":
         raise HaraInputError(
             f"{path}, line 1: not a Motive CSV export; its first row must start with 'Format Version'."

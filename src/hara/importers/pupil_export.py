@@ -10,8 +10,6 @@ a monocular row fills the columns of its one eye (older exports: ``eye_center_3d
 
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
+from hara.importers.csv_text import csv_rows
 
 #: Pupil Player's default minimum confidence for gaze.
 DEFAULT_MIN_CONFIDENCE = 0.6
@@ -116,7 +115,7 @@ def read_pupil_gaze_csv(path: str | Path) -> PupilGaze:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise HaraInputError(f"{path}: not a text CSV file.") from None
-    rows = list(csv.reader(io.StringIO(text)))
+    rows = csv_rows(text, source=str(path))
     header_index = 0
     while header_index < len(rows) and not any(c.strip() for c in rows[header_index]):
         header_index += 1

@@ -17,8 +17,6 @@ A blank cell, NaN, or ``valid`` 0/false marks a pose that was not tracked.
 
 from __future__ import annotations
 
-import csv
-import io
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -40,6 +38,7 @@ from hara.importers.bodies import (
     normalize_quaternions,
     scene_for_bodies,
 )
+from hara.importers.csv_text import csv_rows
 from hara.importers.report import Assumption, ImportReport, ImportResult
 from hara.importers.session import check_frame_times
 from hara.recording import Recording
@@ -102,7 +101,7 @@ def read_table(path: str | Path) -> Table:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise HaraInputError(f"{path}: not a text CSV file.") from None
-    rows = list(csv.reader(io.StringIO(text)))
+    rows = csv_rows(text, source=str(path))
     first = 0
     while first < len(rows) and (not any(c.strip() for c in rows[first]) or rows[first][0].startswith("#")):
         first += 1
