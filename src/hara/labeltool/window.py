@@ -146,12 +146,25 @@ class LabelWindow(QtWidgets.QMainWindow):
         side.addWidget(keys)
         top.addLayout(side)
         outer.addLayout(top, stretch=1)
+        # the time and frame change at every step: plain text of a fixed width, which neither lays out rich
+        # text nor makes the layout move the widgets around it; the segment's line changes with the segment
+        self.position_info = QtWidgets.QLabel()
+        self.position_info.setTextFormat(QtCore.Qt.TextFormat.PlainText)
+        bold = self.position_info.font()
+        bold.setBold(True)
+        self.position_info.setFont(bold)
+        widest = "0:00:00.0 / 0:00:00.0 · frame 00000000 of 00000000 · "
+        self.position_info.setFixedSize(self.position_info.fontMetrics().horizontalAdvance(widest) + 8,
+                                        self.position_info.fontMetrics().height() + 6)
         self.info = QtWidgets.QLabel()
         self.info.setTextFormat(QtCore.Qt.TextFormat.RichText)
-        # a line whose text changes at every frame must not make the layout move the widgets around it
         self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
-        self.info.setFixedHeight(self.info.fontMetrics().height() + 6)
-        outer.addWidget(self.info)
+        self.info.setFixedHeight(self.position_info.height())
+        info_line = QtWidgets.QHBoxLayout()
+        info_line.setSpacing(0)
+        info_line.addWidget(self.position_info)
+        info_line.addWidget(self.info, stretch=1)
+        outer.addLayout(info_line)
         self.overview = OverviewBar(self.seek)
         outer.addWidget(self.overview)
         self.detail = DetailStrip(self.seek, self._pan, self.do_zoom, self._boundary_dragged)
@@ -392,11 +405,13 @@ class LabelWindow(QtWidgets.QMainWindow):
         sure = "" if confidence != confidence else f" · confidence {confidence:.2f}"
         swatch = QtGui.QColor.fromRgbF(*editor.vocabulary.color(label_id)).name()
         state = "playing" if self.playing else "paused"
-        self.info.setText(
-            f"<b>{format_time(t)}</b> / {format_time(self.session.end_s)} · frame {self.frame + 1} of "
-            f"{self._n_frames} · segment {k + 1} of {len(editor)}: "
-            f"<span style='background:{swatch}'>&nbsp;&nbsp;&nbsp;</span> <b>{html.escape(editor.vocabulary.names[label_id])}"
-            f"</b>{sure} · {state} {self.speed:g}x · detail {self.width_s:g} s")
+        self.position_info.setText(f"{format_time(t)} / {format_time(self.session.end_s)} · frame {self.frame + 1} "
+                                   f"of {self._n_frames} · ")
+        text = (f"segment {k + 1} of {len(editor)}: <span style='background:{swatch}'>&nbsp;&nbsp;&nbsp;</span> "
+                f"<b>{html.escape(editor.vocabulary.names[label_id])}</b>{sure} · {state} {self.speed:g}x · "
+                f"detail {self.width_s:g} s")
+        if text != self.info.text():  # the same segment: no rich text laid out again
+            self.info.setText(text)
 
     def labels_changed(self) -> None:
         """Redraw what shows the segments after an edit."""
