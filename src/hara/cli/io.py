@@ -58,7 +58,7 @@ def _finish(result: ImportResult, out: Path, force: bool, save_scene: Path | Non
 
 @app.group("import")
 def import_group() -> None:
-    """Make or extend sessions from Motive, Pupil, tables and ROS bags (see docs/importers.md)."""
+    """Make or extend sessions from Motive, Pupil, tables, ROS bags and XDF files (see docs/importers.md)."""
 
 
 _scene_option = click.option("--scene", "scene_file", type=_PATH, default=None,
@@ -216,6 +216,30 @@ def import_rosbag_command(bag: Path, map_file: Path | None, scene_file: Path | N
     if map_file is None or scene_file is None or out is None:
         raise HaraInputError(f"{bag}: give --map, --scene and --out (or --topics to list the bag's topics).")
     result = import_rosbag(bag, load_bag_map(map_file), scene=load_scene(scene_file), rate_hz=rate)
+    _finish(result, out, force)
+
+
+@import_group.command("xdf")
+@click.argument("xdf_file", type=_PATH)
+@click.option("--scene", "scene_file", required=True, type=_PATH, help="The session's scene (YAML).")
+@_map_option
+@click.option("--mocap", default=None, help="The motion-capture stream's name (default: the one MoCap stream).")
+@click.option("--gaze", default=None,
+              help="The gaze stream's name (default: the one Gaze stream, if any); 'none' imports no gaze.")
+@click.option("--up", type=click.Choice(["z", "y"]), default="z", show_default=True,
+              help="The stream's up axis (hara's outlets: z; Motive's frame: y).")
+@_drop_option
+@click.option("--out", required=True, type=_PATH, help="The session file to write.")
+@click.option("--force", is_flag=True, help="Replace OUT if it exists.")
+def import_xdf_command(xdf_file: Path, scene_file: Path, map_file: Path | None, mocap: str | None, gaze: str | None,
+                       up: str, drop_unmapped: bool, out: Path, force: bool) -> None:
+    """A session from a LabRecorder XDF file: its motion-capture (OptiTrack) and gaze (Pupil) LSL streams."""
+    from hara.importers.xdf import import_xdf
+
+    scene, mapping = _scene_and_mapping(scene_file, map_file)
+    assert scene is not None  # --scene is required
+    result = import_xdf(xdf_file, scene=scene, mapping=mapping, mocap=mocap, gaze=gaze, up=up,
+                        drop_unmapped=drop_unmapped)
     _finish(result, out, force)
 
 
