@@ -97,12 +97,12 @@ def test_stand_ins_train_and_say_the_data_has_no_gaze(lab, good_model, capsys, t
 
 
 def test_mostly_missing_inputs_are_warned_in_one_line(lab, capsys, tmp_path):
-    code, out, err = run_cli(capsys, "train", "--model", "hgb", *args(lab, "sparse"), "--out",
+    code, out, err = run_cli(capsys, "train", "--model", "svm", *args(lab, "sparse"), "--out",
                              tmp_path / "m.hara-model", "--json", tmp_path / "t.json")
     assert code == 0, err
     fraction = json.loads((tmp_path / "t.json").read_text())["inputs"]["valid_fraction"]
     assert 0.0 < fraction < 0.2
-    warning = (f"hara: warning: {1 - fraction:.0%} of the svm684 input values of hgb are missing in the training "
+    warning = (f"hara: warning: {1 - fraction:.0%} of the svm684 input values of svm are missing in the training "
                f"data; if the hands are rigid bodies, {STAND_IN_FIX}.")
     assert warning in err.splitlines()
 

@@ -114,7 +114,7 @@ def test_train_and_evaluate_with_train_and_test_report_the_split(takes, capsys, 
 
 
 def test_train_with_only_test_trains_on_the_rest_of_data(takes, capsys, tmp_path):
-    code, out, err = run_cli(capsys, "train", "--model", "hgb", "--data", takes, "--test", takes / "take0.h5",
+    code, out, err = run_cli(capsys, "train", "--model", "svm", "--data", takes, "--test", takes / "take0.h5",
                              "--out", tmp_path / "m.hara-model", "--json", "-", *cache(takes))
     assert code == 0, err
     payload = json.loads(out[out.index("{"):])
@@ -160,7 +160,7 @@ def test_meta_sets_and_unsets_metadata_and_split_actor_uses_it(copy, capsys, tmp
     assert np.array_equal(before.object_poses, after.object_poses, equal_nan=True)
     assert after.labels is not None and after.labels.vocabulary == VOCABULARY
     model = tmp_path / "m.hara-model"
-    code, out, err = run_cli(capsys, "train", "--model", "hgb", "--data", copy, "--split", "actor", "--out", model,
+    code, out, err = run_cli(capsys, "train", "--model", "svm", "--data", copy, "--split", "actor", "--out", model,
                              "--json", tmp_path / "t.json", "--no-cache")
     assert code == 0, err
     how = json.loads((tmp_path / "t.json").read_text())["split"]
@@ -198,7 +198,7 @@ def test_no_trim_background_keeps_the_ends_and_says_so(takes, capsys, tmp_path):
     # each take starts with idle; untrimmed, its first sample is at 0 s
     assert kept.train.times_s.min() == 0.0 and trimmed.train.times_s.min() > 1.0
     model = tmp_path / "m.hara-model"
-    code, out, err = run_cli(capsys, "train", "--model", "hgb", "--data", takes, "--no-trim-background", "--out",
+    code, out, err = run_cli(capsys, "train", "--model", "svm", "--data", takes, "--no-trim-background", "--out",
                              model, "--json", tmp_path / "t.json", *cache(takes))
     assert code == 0, err
     assert "background kept (not trimmed)" in out
@@ -236,7 +236,7 @@ def test_gridsearch_and_anticipate_take_train_and_test(takes, capsys, tmp_path):
 
 def test_evaluate_with_data_tests_on_the_sessions_the_model_did_not_train_on(takes, capsys, tmp_path):
     model = tmp_path / "m.hara-model"
-    code, _, err = run_cli(capsys, "train", "--model", "hgb", "--data", takes, "--test", takes / "take3.h5",
+    code, _, err = run_cli(capsys, "train", "--model", "svm", "--data", takes, "--test", takes / "take3.h5",
                            "--out", model, *cache(takes))
     assert code == 0, err
     code, _, err = run_cli(capsys, "evaluate", "--model", model, "--data", takes, "--json", tmp_path / "e.json",
