@@ -245,3 +245,10 @@ def test_evaluate_with_data_tests_on_the_sessions_the_model_did_not_train_on(tak
     how = json.loads((tmp_path / "e.json").read_text())["split"]
     assert how["split"] == "files" and how["test"]["sessions"] == ["take3"]
     assert how["train"]["sessions"] == ["take0", "take1", "take2"]
+
+
+def test_globs_put_the_feature_cache_in_their_folder(copy, capsys, tmp_path):
+    code, _, err = run_cli(capsys, "train", "--model", "svm", "--train", str(copy / "take[01].h5"), "--test",
+                           str(copy / "take2.h5"), "--out", tmp_path / "m.hara-model")
+    assert code == 0, err
+    assert sorted(p.name.split("-")[0] for p in (copy / ".hara-cache").glob("*.npz")) == ["take0", "take1", "take2"]

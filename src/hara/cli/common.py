@@ -110,7 +110,7 @@ def load_split(data: Sequence[Path], *, split: str | None, train_fraction: float
         validation = tuple(how.get("validation_sessions", how.get("validation_actors", ())))
     fraction = train_fraction if train_fraction is not None else float(how.get("train_fraction", DEFAULT_TRAIN_FRACTION))
     trim = trim_background if trim_background is not None else bool(how.get("trim_background", True))
-    anchor = list(data) or [Path(p) for p in (*train, *test) if Path(p).exists()] or [Path(".")]
+    anchor = list(data) or [_fixed_part(Path(p)) for p in (*train, *test)]
     with progress_bar("features", "session") as progress:
         result = build_split(list(data), split=chosen, train_fraction=fraction, validation=tuple(validation),
                              rate_hz=rate_hz, cache_dir=cache_folder(anchor, cache_dir, no_cache), progress=progress,
@@ -120,6 +120,16 @@ def load_split(data: Sequence[Path], *, split: str | None, train_fraction: float
     for warning in described.how["warnings"]:
         warn(warning)
     return described
+
+
+def _fixed_part(path: Path) -> Path:
+    """A path, or for a glob pattern its leading folders without wildcards (where the cache goes)."""
+    import glob
+
+    if path.exists() or not glob.has_magic(str(path)):
+        return path
+    fixed = path.parts[: next(i for i, part in enumerate(path.parts) if glob.has_magic(part))]
+    return Path(*fixed) if fixed else Path(".")
 
 
 def warn(message: str) -> None:
