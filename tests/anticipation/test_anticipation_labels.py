@@ -119,3 +119,27 @@ def test_the_fallback_takes_only_the_uncovered_labels_from_the_library(session):
     sampler = FallbackSampler(primary, library, ("wipe",))
     out = sampler(state, np.random.default_rng(0), times, 1.0, ("null",))
     assert out.activities == ("null", "wipe")
+
+
+def test_the_evaluation_falls_back_to_training_motion_for_unmapped_labels_and_says_so(sim_dir, tmp_path):
+    from hara.data.datasets import build_split
+    from hara.evaluation.anticipation_report import run_anticipation
+    from hara.recording_file import write_recording
+    from hara.sim.lab_like import lab_like
+
+    paths = []
+    for name in ("session_000.h5", "session_001.h5"):
+        for k, take in enumerate(lab_like(read_recording(sim_dir / name), take_s=20.0)):
+            paths.append(tmp_path / f"{name[:-3]}_{k}.h5")
+            write_recording(paths[-1], take)
+    split = build_split(train=paths[:-2], test=paths[-2:], trim=False)
+    model = create("hgb", max_iter=4, max_leaf_nodes=6).fit(split.train)
+    notes: list[str] = []
+    mapping = SamplerMap({"approach": "reaching", "put": "placing"})
+    rows = run_anticipation([model], split, data_driven=False, direct_model=None, sampler_map=mapping,
+                            say=notes.append)
+    assert len(notes) == 1 and "no sampler makes futures of pour, drink" in notes[0]
+    row = rows[0]
+    assert 0.0 <= row.top_k_accuracy() <= 1.0
+    named = {split.train.vocabulary.names[i] for i in row.ranked_ids[row.ranked_ids >= 0]}
+    assert "idle" in named and named <= set(split.train.vocabulary.names)

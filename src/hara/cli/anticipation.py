@@ -37,12 +37,16 @@ if TYPE_CHECKING:
 @click.option("--predictions", "predictions_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write the first model's anticipated top-k trajectories per validation session to this folder "
                    "(SESSION.anticipation.h5, for `hara view --predictions` and `hara snapshot --predictions`).")
+@click.option("--sampler-map", "sampler_map_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A YAML file mapping the models' labels to the thesis's samplers (samplers: {approach: "
+                   "reaching, ...}); labels without a sampler get the training data's motion.")
 @click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
 @json_option
 def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
                split: str | None, train_fraction: float | None, validation: tuple[str, ...], rate_hz: float,
                cache_dir: Path | None, no_cache: bool, trim_background: bool | None, horizon_s: float, top_k: int, every_s: float, data_driven: bool, direct_model: str,
-               report_dir: Path | None, predictions_dir: Path | None, force: bool, json_out: Path | None) -> None:
+               report_dir: Path | None, predictions_dir: Path | None, sampler_map_path: Path | None, force: bool,
+               json_out: Path | None) -> None:
     """Anticipate the activity HORIZON seconds ahead on the validation split and score it (thesis Table 6.2).
 
     Per validation sample (one a second), trajectories are sampled for every activity the
@@ -50,12 +54,16 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
     compared with the true label HORIZON later. Every model sees the same trajectories.
     Prints top-3 accuracy, top-1 macro and per-class F1, and the latency of one step.
     """
+    from hara.anticipation.labels import LabelSamplers, SamplerMap
     from hara.evaluation.anticipation import anticipation_table
     from hara.evaluation.anticipation_report import results_json, run_anticipation, write_anticipation_report
     from hara.evaluation.report import data_section
     from hara.models import create, load_model
 
     models = [load_model(path) for path in model_files]
+    sampler_map = SamplerMap.read(sampler_map_path) if sampler_map_path is not None else None
+    for model in models:  # a map naming labels a model lacks fails before the work
+        LabelSamplers.of(model.vocabulary_, sampler_map)
     names = [m.name for m in models]
     if len(set(names)) != len(names):
         raise HaraInputError(f"Two model files hold the same model ({', '.join(names)}); give each kind once.")
@@ -77,7 +85,8 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
     with progress_bar("anticipating", "step") as bar:
         rows = run_anticipation(models, result, horizon_s=horizon_s, top_k=top_k, rate_hz=1.0 / every_s,
                                 data_driven=data_driven, direct_model=direct,
-                                progress=lambda message, done, total: bar(done, total))
+                                progress=lambda message, done, total: bar(done, total),
+                                sampler_map=sampler_map, say=lambda line: click.echo(line, err=True))
     click.echo(f"{len(rows[0].true_ids)} validation samples, one every {every_s:g} s; the label {horizon_s:g} s later "
                f"against the {top_k} best labels (top-{top_k} accuracy) and the best one (F1); latency of one step "
                "on one core:")

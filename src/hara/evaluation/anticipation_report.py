@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator
+from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator, thesis_sampler
+from hara.anticipation.labels import FallbackSampler, SamplerMap
 from hara.data.datasets import DatasetSplit
 from hara.evaluation.anticipation import (
     ANTICIPATION_RATE_HZ,
@@ -47,6 +48,8 @@ def run_anticipation(
     data_driven: bool = True,
     direct_model: str | None = DEFAULT_DIRECT_MODEL,
     progress: RowProgress | None = None,
+    sampler_map: SamplerMap | None = None,
+    say: Callable[[str], None] | None = None,
 ) -> list[AnticipationEvaluation]:
     """Every row of the anticipation table on ``split`` (see the module docstring).
 
@@ -65,6 +68,12 @@ def run_anticipation(
         When it gives probabilities, every scorer that does as well gets a further row
         with the direct model as the prior of its trajectories (see :class:`Anticipator`).
     progress : callable, optional
+    sampler_map : SamplerMap, optional
+        The scorers' labels mapped onto the thesis's samplers (default: by name). Labels that
+        no sampler stands for get the training data's motion (:class:`FallbackSampler`), and
+        ``say`` is told so in one line.
+    say : callable, optional
+        Gets the one-line notes.
     """
     from hara.anticipation.datadriven import MotionLibrary
 
@@ -76,17 +85,33 @@ def run_anticipation(
             return None
         return lambda done, total: progress(name, done, total)
 
+    libraries: dict[float, MotionLibrary] = {}
+
+    def library_for(model: Recognizer) -> MotionLibrary:
+        times = Anticipator(model, horizon_s=horizon_s).times_s
+        if horizon_s not in libraries:
+            libraries[horizon_s] = MotionLibrary.from_dataset(split.train, times, horizon_s)
+        return libraries[horizon_s]
+
     for model in scorers:
-        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k)
+        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler_map=sampler_map)
+        if anticipator.uncovered:
+            uncovered = anticipator.uncovered
+            sampler = FallbackSampler(thesis_sampler(), library_for(model), uncovered)
+            anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=sampler,
+                                      sampler_map=sampler_map)
+            if say is not None:
+                say(f"note: no sampler makes futures of {', '.join(uncovered)}; {model.name!r} scores the "
+                    "training data's motion for them (data-driven fallback). Map them onto samplers with "
+                    "--sampler-map (docs/own-data.md).")
         rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, progress=bar(model.name)))
     if data_driven and scorers:
         model = scorers[0]
         name = f"{model.name} + data-driven sampler"
         if progress is not None:
             progress(f"{name}: motion library", 0, len(samples))
-        times = Anticipator(model, horizon_s=horizon_s).times_s
-        library = MotionLibrary.from_dataset(split.train, times, horizon_s)
-        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=library)
+        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=library_for(model),
+                                  sampler_map=sampler_map)
         rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=name, progress=bar(name)))
     if direct_model is not None:
         name = f"direct {direct_model}"
@@ -102,7 +127,7 @@ def run_anticipation(
             for model in (m for m in scorers if m.score_kind == "probability"):
                 weighed = f"{model.name} x {name} prior"
                 anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, prior=direct,
-                                          class_prior=frequencies)
+                                          class_prior=frequencies, sampler_map=sampler_map)
                 rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=weighed,
                                              progress=bar(weighed)))
     return rows
