@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,14 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.geometry import transform_points
+from hara.importers.pupil_events import (
+    FIXATIONS_KEY,
+    Fixations,
+    fixations_csv,
+    in_intervals,
+    read_blinks,
+    read_fixations,
+)
 from hara.importers.pupil_export import (
     DEFAULT_FAR_DISTANCE_M,
     DEFAULT_MIN_CONFIDENCE,
@@ -71,6 +80,24 @@ def _read_source(path: Path, eye: int) -> _Source:
             info = read_recording_info(parent)
             break
     return _Source(gaze, "pupil-export", folder, info, f"3D gaze of {Path(gaze.source).name}", ())
+
+
+@dataclass(frozen=True)
+class _ExportEvents:
+    blinks: NDArray[np.float64]  # (B, 2), Pupil seconds
+    blinks_file: Path | None
+    fixations: Fixations | None  # session seconds
+
+
+def _export_events(source: _Source, offset_s: float) -> _ExportEvents:
+    """The blinks and fixations of a Pupil Player export folder, where it has them."""
+    if source.importer != "pupil-export":
+        return _ExportEvents(np.zeros((0, 2)), None, None)
+    blinks_file = source.folder / "blinks.csv"
+    fixations_file = source.folder / "fixations.csv"
+    blinks = read_blinks(blinks_file) if blinks_file.is_file() else np.zeros((0, 2))
+    fixations = read_fixations(fixations_file).shifted(offset_s) if fixations_file.is_file() else None
+    return _ExportEvents(blinks, blinks_file if blinks_file.is_file() else None, fixations)
 
 
 def _annotation_time(source: _Source, label: str) -> float:
@@ -124,6 +151,28 @@ def _offset(sync: ClockSync, source: _Source, recording: Recording) -> tuple[flo
     return offset, Assumption("clock", f"session time = Pupil time {offset:+.6f} s", basis, "--sync")
 
 
+def _no_headset_message(recording: Recording) -> str:
+    """How to name the headset, with this session's tracked joints and objects as the candidates."""
+    scene = recording.scene
+    joint_seen = np.flatnonzero(np.isfinite(recording.joint_poses).all(axis=2).any(axis=0))
+    object_seen = np.flatnonzero(np.isfinite(recording.object_poses).all(axis=2).any(axis=0))
+    joints = [scene.skeleton.joints[int(j)] for j in joint_seen]
+    objects = [scene.object_names[int(o)] for o in object_seen]
+    head_like = [name for name in (*joints, *objects) if re.search(r"head|hat|glasses|pupil|eye", name, re.I)]
+    example = head_like[0] if head_like else (joints or objects or ["Head"])[0]
+    tracked = ", ".join([*(f"joint {j}" for j in joints), *(f"object {o}" for o in objects)][:8]) or "nothing"
+    joint = scene.skeleton.head or "Head"
+    if scene.headset_id is None:
+        why = f"the scene {scene.name!r} has no gaze headset"
+        fix = f"gaze: {{headset: ID}} with skeleton: {{rigid_bodies: {{{joint}: ID}}}}"
+    else:
+        why = f"no joint of the scene {scene.name!r} stands in for its headset rigid body {scene.headset_id}"
+        fix = f"skeleton: {{rigid_bodies: {{{joint}: {scene.headset_id}}}}}"
+    return (f"The gaze is in the headset camera's frame, but the session does not say where the headset is ({why}): "
+            f"pass --headset {example} (the joint or object the headset is on; tracked in this session: {tracked}), "
+            f"or add {fix} to the scene file.")
+
+
 def _headset_poses(recording: Recording, headset: str | None, times: NDArray[np.float64]) -> tuple[
     NDArray[np.float64], Assumption
 ]:
@@ -131,11 +180,7 @@ def _headset_poses(recording: Recording, headset: str | None, times: NDArray[np.
     if headset is None:
         stand_ins = [j for j, body in scene.skeleton.rigid_bodies.items() if body == scene.headset_id]
         if scene.headset_id is None or not stand_ins:
-            raise HaraInputError(
-                "The gaze is in the headset camera's frame, but the session does not say where the headset is: "
-                "name the joint or object that carries it (--headset), or give the scene a gaze headset "
-                "(gaze.headset: ID) with a joint standing in for it (skeleton.rigid_bodies: {Head: ID})."
-            )
+            raise HaraInputError(_no_headset_message(recording))
         headset = stand_ins[0]
         basis = f"the joint standing in for the scene's headset rigid body {scene.headset_id}"
     else:
@@ -220,7 +265,9 @@ def import_pupil(
     low = gaze.confidence < min_confidence
     no_3d = gaze.eyes_used == 0
     no_headset = ~np.isfinite(headset_world).all(axis=1) & ~no_3d
-    dropouts = low | no_3d | no_headset
+    events = _export_events(source, offset)
+    in_blink = in_intervals(gaze.timestamps_s, events.blinks)
+    dropouts = low | no_3d | no_headset | in_blink
     origins[dropouts] = np.nan
     far_points[dropouts] = np.nan
     inside = (times >= recording.times_s[0]) & (times <= recording.times_s[-1]) if len(recording) else times < 0
@@ -230,7 +277,7 @@ def import_pupil(
             f"{gaze.source}: after the clock alignment the gaze spans {times[0]:.3f} to {times[-1]:.3f} s, "
             f"outside the session ({span}); check the clock offset or sync event."
         )
-    stream = GazeStream(times, origins, far_points, gaze.confidence)
+    stream = GazeStream(times, origins, far_points, np.where(in_blink, 0.0, gaze.confidence))
     kinds = np.bincount(gaze.eyes_used, minlength=4)
     assumptions = [
         clock,
@@ -249,6 +296,13 @@ def import_pupil(
         f"{kinds[3]} binocular, {kinds[1]} eye-0 and {kinds[2]} eye-1 samples, {kinds[0]} without 3D data",
         f"{int(low.sum())} samples below confidence {min_confidence:g} kept as dropouts (NaN rays)",
     ]
+    if events.blinks_file is not None:
+        assumptions.append(Assumption("blinks", f"gaze invalid (confidence 0, no ray) during the {len(events.blinks)} "
+                                      f"blinks of {events.blinks_file.name}", "Pupil Player's blink detector", ""))
+        notes.append(f"{int(in_blink.sum())} gaze samples fall in blinks: confidence 0, no ray")
+    if events.fixations is not None:
+        notes.append(f"{len(events.fixations)} fixations of fixations.csv kept in the session's metadata "
+                     f"({FIXATIONS_KEY}, session seconds)")
     if no_headset.any():
         notes.append(f"{int(no_headset.sum())} samples where the headset was not tracked kept as dropouts")
     if (~inside).any():
@@ -266,5 +320,8 @@ def import_pupil(
     )
     metadata = dict(recording.metadata)
     metadata[f"import.{source.importer.replace('-', '_')}"] = report.summary()
+    metadata.pop(FIXATIONS_KEY, None)  # the fixations of the gaze this import replaces
+    if events.fixations is not None:
+        metadata[FIXATIONS_KEY] = fixations_csv(events.fixations)
     updated = dataclasses.replace(recording, gaze=stream, metadata=metadata)
     return ImportResult(updated, report)
