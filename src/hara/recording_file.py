@@ -12,7 +12,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from hara import __version__
 from hara import recording_checks as checks
+from hara.atomic_files import fsync_folder, remove_stale_copies
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.recording import GazeStream, Recording
@@ -334,43 +335,29 @@ def write_labels(path: str | Path, labels: Segments) -> None:
     HaraInputError
         When the file is missing or not a readable hara recording, or its folder is not writable.
     """
-    path = Path(path)
+    _replace_atomically(Path(path), lambda root: _store_labels(root, labels), what="labels")
+
+
+def _replace_atomically(path: Path, edit: Callable[[h5py.File], None], *, what: str) -> None:
+    """Apply ``edit`` to a copy of the recording beside ``path``, flush it and rename it over ``path``."""
     with _reading(path) as root:
         _check_layout(root, path)
-    _remove_stale_copies(path)
+    remove_stale_copies(path, tag="labels")
     # Same folder, so the rename stays on one file system; the name tells a leftover apart.
     temporary = path.with_name(f".{path.name}.labels-{os.getpid()}.tmp")
     try:
         shutil.copyfile(path, temporary)
         shutil.copymode(path, temporary)
         with h5py.File(temporary, "r+") as root:
-            _store_labels(root, labels)
+            edit(root)
         with temporary.open("rb+") as handle:
             os.fsync(handle.fileno())
         os.replace(temporary, path)
     except OSError as exc:
-        raise HaraInputError(f"{path}: cannot store the labels ({exc}).") from exc
+        raise HaraInputError(f"{path}: cannot store the {what} ({exc}).") from exc
     finally:
         temporary.unlink(missing_ok=True)
-    _fsync_folder(path.parent)
-
-
-def _remove_stale_copies(path: Path) -> None:
-    """Remove the copies that writers killed in the middle of :func:`write_labels` left beside ``path``."""
-    for leftover in path.parent.glob(f".{path.name}.labels-*.tmp"):
-        pid = leftover.name.rsplit("-", 1)[-1].removesuffix(".tmp")
-        if pid.isdigit() and not _process_alive(int(pid)):
-            leftover.unlink(missing_ok=True)
-
-
-def _process_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # alive, but another user's
-        return True
-    return True
+    fsync_folder(path.parent)
 
 
 def _store_labels(root: h5py.File, labels: Segments) -> None:
@@ -389,20 +376,6 @@ def _store_labels(root: h5py.File, labels: Segments) -> None:
             group.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(256,), dtype=values.dtype)
         group[name].resize(values.size, axis=0)
         group[name][:] = values
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (a power cut right after it keeps the new name)."""
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:  # a folder that cannot be opened (some file systems): the rename still happened
-        return
-    try:
-        os.fsync(descriptor)
-    except OSError:
-        pass
-    finally:
-        os.close(descriptor)
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -606,20 +579,5 @@ def write_metadata(path: str | Path, metadata: Mapping[str, str]) -> None:
         if not isinstance(key, str) or not key or not isinstance(value, str):
             raise HaraInputError(f"{path}: metadata takes non-empty text keys and text values. "
                                  f"Got {key!r}: {value!r} instead.")
-    with _reading(path) as root:
-        _check_layout(root, path)
-    _remove_stale_copies(path)
-    temporary = path.with_name(f".{path.name}.labels-{os.getpid()}.tmp")  # the name _remove_stale_copies knows
-    try:
-        shutil.copyfile(path, temporary)
-        shutil.copymode(path, temporary)
-        with h5py.File(temporary, "r+") as root:
-            root.attrs["metadata_json"] = json.dumps(dict(metadata), sort_keys=True)
-        with temporary.open("rb+") as handle:
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except OSError as exc:
-        raise HaraInputError(f"{path}: cannot store the metadata ({exc}).") from exc
-    finally:
-        temporary.unlink(missing_ok=True)
-    _fsync_folder(path.parent)
+    text = json.dumps(dict(metadata), sort_keys=True)
+    _replace_atomically(path, lambda root: root.attrs.__setitem__("metadata_json", text), what="metadata")
