@@ -143,3 +143,20 @@ def test_a_session_without_frames_or_labels_is_refused(sessions):
     RecordingWriter(empty, read_recording(sessions / "b_take.h5").scene, source="simulator").close(None)
     with pytest.raises(HaraInputError, match=r"empty.h5: The session has no frames to label"):
         LabelSession.open_header(empty)
+
+
+def test_pre_labeling_runs_on_a_daemon_thread_after_the_read(tmp_path, monkeypatch):
+    monkeypatch.setattr(loader_module, "read_recording", lambda path: "the frames")
+    seen = []
+
+    def prelabeler(recording):
+        seen.append((recording, threading.current_thread().daemon))
+        return "the pre-labels"
+
+    loaded = FrameLoader(tmp_path / "x.h5", prelabeler).result(timeout_s=5)
+    assert seen == [("the frames", True)]  # closing the window does not wait for a model
+    assert (loaded.recording, loaded.prelabels, loaded.prelabel_problem) == ("the frames", "the pre-labels", None)
+    refused = FrameLoader(tmp_path / "x.h5", lambda rec: (_ for _ in ()).throw(HaraInputError("other labels"))).result(5)
+    assert refused.prelabels is None and str(refused.prelabel_problem) == "other labels"
+    with pytest.raises(KeyError):
+        FrameLoader(tmp_path / "x.h5", lambda rec: {}["missing"]).result(timeout_s=5)

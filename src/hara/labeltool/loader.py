@@ -50,15 +50,17 @@ class LoadedFrames:
 class FrameLoader:
     """Read ``path`` with :func:`hara.recording_file.read_recording` on a new thread, then pre-label it.
 
-    The thread is not a daemon: an application closed during a read waits for it (seconds)
-    rather than stopping the HDF5 library in the middle of a call.
+    The reading thread is not a daemon: an application closed during a read waits for it
+    (seconds) rather than stopping the HDF5 library in the middle of a call. Pre-labeling, which
+    can take a minute on a long session, runs on a daemon thread of its own, so closing the
+    window does not wait for the model.
 
     Parameters
     ----------
     path : path
         A session file whose header has been read.
     prelabeler : callable, optional
-        Makes the pre-labels from the recording, on the same thread.
+        Makes the pre-labels from the recording, after the reading.
     """
 
     def __init__(self, path: str | Path, prelabeler: Callable[[Recording], PreLabels] | None = None) -> None:
@@ -67,20 +69,32 @@ class FrameLoader:
         self._done = threading.Event()
         self._result: LoadedFrames | None = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name=f"hara-label frames of {self.path.name}")
+        self._thread = threading.Thread(target=self._read, name=f"hara-label frames of {self.path.name}")
         self._thread.start()
 
-    def _run(self) -> None:
+    def _read(self) -> None:
         try:
             started = time.perf_counter()
             recording = read_recording(self.path)
             read_s = time.perf_counter() - started
-            prelabels, problem = None, None
-            if self.prelabeler is not None:
-                try:
-                    prelabels = self.prelabeler(recording)
-                except HaraInputError as exc:
-                    problem = exc
+        except BaseException as exc:  # kept, and raised again in the GUI thread by result()
+            self._error = exc
+            self._done.set()
+            return
+        if self.prelabeler is None:
+            self._result = LoadedFrames(self.path, recording, None, None, read_s)
+            self._done.set()
+            return
+        threading.Thread(target=self._prelabel, args=(recording, read_s), daemon=True,
+                         name=f"hara-label pre-labels of {self.path.name}").start()
+
+    def _prelabel(self, recording: Recording, read_s: float) -> None:
+        assert self.prelabeler is not None
+        try:
+            try:
+                prelabels, problem = self.prelabeler(recording), None
+            except HaraInputError as exc:
+                prelabels, problem = None, exc
             self._result = LoadedFrames(self.path, recording, prelabels, problem, read_s)
         except BaseException as exc:  # kept, and raised again in the GUI thread by result()
             self._error = exc
