@@ -3,8 +3,8 @@
 A LabRecorder file holds every LSL stream it recorded, each with its channels' labels and
 metadata in ``desc/channels``. One motion-capture stream (type ``MoCap``, or named by ``mocap``)
 becomes the session's frames; one gaze stream (type ``Gaze``, or named by ``gaze``) its gaze.
-The layouts are those of :mod:`hara.capture.lsl`, so a file recorded from ``hara serve ... --lsl``
-imports back with its poses bit-exact (they travel as float32):
+The layouts are those of :mod:`hara.capture.lsl` (defined in :mod:`hara.importers.lsl_channels`), so
+a file recorded from ``hara serve ... --lsl`` imports back with its poses bit-exact (float32):
 
 - motion capture: 7 channels per rigid body, ``<body>_x, _y, _z, _qx, _qy, _qz, _qw`` (any case),
   or the XDF MoCap metadata ``object`` and ``type`` (PositionX ... OrientationA, A the scalar);
@@ -36,7 +36,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.capture.lsl.channels import (
+from hara.errors import HaraInputError
+from hara.geometry import transform_points
+from hara.importers.bodies import BodyMapping, PoseTracks, SourceBody, convert_up_axis, map_bodies
+from hara.importers.lsl_channels import (
     _PUPIL_3D,
     GAZE_CHANNELS,
     GAZE_TYPE,
@@ -50,9 +53,6 @@ from hara.capture.lsl.channels import (
     _untracked_to_nan,
     pupil_gaze_from_relay,
 )
-from hara.errors import HaraInputError
-from hara.geometry import transform_points
-from hara.importers.bodies import BodyMapping, PoseTracks, SourceBody, convert_up_axis, map_bodies
 from hara.importers.pupil import HEADSET_MAX_GAP_FRAMES
 from hara.importers.pupil_export import DEFAULT_FAR_DISTANCE_M, gaze_rays_in_camera
 from hara.importers.report import Assumption, ImportReport, ImportResult
