@@ -22,6 +22,7 @@ from hara.cli import (  # noqa: F401  (each module adds its commands to app)
     label_tool,
     labels,
     live,
+    meta,
     predict,
     recognition,
     scene,

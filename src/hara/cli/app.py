@@ -27,7 +27,3 @@ def write_json(path: str | Path | None, payload: object) -> None:
         click.echo(text)
     else:
         Path(str(path)).write_text(text + "\n", encoding="utf-8")
-
-
-# Commands registered here rather than in hara.cli's list (they need only the group above).
-from hara.cli import meta as _meta  # noqa: E402,F401
