@@ -98,6 +98,8 @@ def test_motive_pupil_and_labels_from_real_files(tmp_path, capsys):
                            "--map", tmp_path / "map.yaml", "--out", session)
     assert status == 0, err
     assert "assumed  length units: millimetres" in out and "Right Hand -> joint RHand (by mapping file)" in out
+    # The real take's glitches are reported by the import (hara.quality), not only by hara info.
+    assert "tracked bodies look wrong" in out and "jumps faster than 10 m/s" in out
     # The pool take has no headset body; the upper-arm body stands in for it here.
     status, out, err = run(capsys, "import", "pupil", pupil, "--into", session, "--force",
                            "--clock-offset", "-10088.0", "--headset", "RUArm")

@@ -45,8 +45,10 @@ def _scene_and_mapping(scene_file: Path | None, map_file: Path | None) -> tuple[
 
 def _finish(result: ImportResult, out: Path, force: bool, save_scene: Path | None = None) -> None:
     from hara.importers.session import save_session
+    from hara.quality import quality_summary
 
     click.echo(result.report.format())
+    click.echo(quality_summary(result.recording))
     if save_scene is not None:
         if save_scene.exists() and not force:
             raise HaraInputError(f"{save_scene}: already exists; pass --force to replace it.")
