@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from hara.errors import HaraInputError
 from hara.recording import Recording
-from hara.recording_file import read_recording, read_recording_header, write_recording
+from hara.recording_file import is_recording_file, read_recording, read_recording_header, write_recording
 from hara_testing import make_recording
 
 #: A read of a damaged file of 200 kB takes milliseconds; HDF5's SWMR retries took minutes.
@@ -68,6 +68,7 @@ def damage(data: bytes, kind: str, offset: int, rng: np.random.Generator) -> byt
 
 def outcome(path: Path) -> str:
     """'read' or 'refused'; anything else (another exception, a slow read) fails the test."""
+    assert is_recording_file(path) in (True, False)  # never raises
     results = []
     for reader in (read_recording, read_recording_header):
         start = time.monotonic()
