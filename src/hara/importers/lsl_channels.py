@@ -5,7 +5,7 @@ channels (7 per object, joint and headset, XDF MoCap metadata), hara's world-fra
 and Pupil Capture's LSL relay channels; reading a lab's stream maps its channels onto a scene
 (:func:`mocap_channel_map`) and its samples to poses (:func:`mocap_poses`) or Pupil gaze
 (:func:`pupil_gaze_from_relay`). They live among the importers because both the live LSL sources
-(:mod:`hara.capture.lsl`, re-exported from ``hara.capture.lsl.channels``) and the XDF importer
+(:mod:`hara.capture.lsl`, which re-exports the public names) and the XDF importer
 (:mod:`hara.importers.xdf`) read them, and capture sits above the importers.
 """
 

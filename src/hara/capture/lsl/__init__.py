@@ -28,11 +28,20 @@ capture times on the recorder's clock; the raw timestamps are the device times.
 Network: liblsl finds streams by multicast and broadcast within the scope its configuration file
 (``LSLAPICFG``, else ``lsl_api.cfg``) sets, read once per process at first use; hara sets none.
 
-Modules: :mod:`~hara.capture.lsl.channels` (the channel layouts, pure) and
-:mod:`~hara.capture.lsl.streams` (outlets and sources, through pylsl); their public names are here.
+Modules: :mod:`~hara.importers.lsl_channels` (the channel layouts, pure; among the importers, as the
+XDF importer reads them too) and :mod:`~hara.capture.lsl.streams` (outlets and sources, through
+pylsl); their public names are here.
 """
 
-from hara.capture.lsl.channels import (
+from hara.capture.lsl.streams import (
+    SILENT_AFTER_S,
+    GazeOutlet,
+    LslGazeSource,
+    LslMocapSource,
+    MocapOutlet,
+    lsl_clock,
+)
+from hara.importers.lsl_channels import (
     GAZE_CHANNELS,
     GAZE_TYPE,
     HEADSET_NAME,
@@ -47,14 +56,6 @@ from hara.capture.lsl.channels import (
     mocap_poses,
     pupil_gaze_from_relay,
     pupil_relay_samples,
-)
-from hara.capture.lsl.streams import (
-    SILENT_AFTER_S,
-    GazeOutlet,
-    LslGazeSource,
-    LslMocapSource,
-    MocapOutlet,
-    lsl_clock,
 )
 
 __all__ = [

@@ -1,7 +1,7 @@
 """Lab Streaming Layer through pylsl: hara's streams as outlets, a lab's streams as the recorder's sources.
 
 See :mod:`hara.capture.lsl` for the layouts, the clocks and the network scope; the layouts
-themselves are :mod:`hara.capture.lsl.channels` (pure).
+themselves are :mod:`hara.importers.lsl_channels` (pure; the XDF importer reads them too).
 """
 
 from __future__ import annotations
@@ -16,7 +16,10 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.capture.lsl.channels import (
+from hara.capture.pupil.world import IDENTITY_POSE, world_gaze_rays
+from hara.capture.recorder import GazeSamples, HeadsetTrack, MocapFrames
+from hara.errors import HaraInputError
+from hara.importers.lsl_channels import (
     _PUPIL_3D,
     GAZE_CHANNELS,
     GAZE_TYPE,
@@ -31,9 +34,6 @@ from hara.capture.lsl.channels import (
     mocap_poses,
     pupil_gaze_from_relay,
 )
-from hara.capture.pupil.world import IDENTITY_POSE, world_gaze_rays
-from hara.capture.recorder import GazeSamples, HeadsetTrack, MocapFrames
-from hara.errors import HaraInputError
 from hara.importers.pupil_export import DEFAULT_FAR_DISTANCE_M
 from hara.scene import Scene
 
