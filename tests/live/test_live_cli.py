@@ -162,6 +162,9 @@ def test_bad_input_gets_one_line_and_exit_status_2(capsys, session, model_file, 
         capsys, "live", *model, "--natnet", "127.0.0.1", "--command-port", command, "--data-port", data,
         "--connect-timeout", 0.3, "--publish", f"tcp://127.0.0.1:{free_port()}")
     assert "A publish address is tcp://HOST:PORT" in bad_input(capsys, "listen", "localhost:5556")
+    (folder / "samplers.yaml").write_text("samplers:\n  approach: reaching\n")
+    assert "the model has no label 'approach'" in bad_input(capsys, "live", *model, "--replay", path,
+                                                            "--sampler-map", folder / "samplers.yaml")
 
 
 def test_a_short_replay_in_process_writes_strict_stats(capsys, session, model_file, folder):

@@ -71,14 +71,18 @@ def _smoother(model: Recognizer | None, smooth: str) -> Any:
 def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer | None, scene: Scene, *,
                publish: Callable[[Any], bool], smooth: str, rate_hz: float, anticipation_rate_hz: float,
                horizon_s: float, gaze_wait_s: float, gaze_timeout_s: float, expects_gaze: bool, catch_up: bool,
-               clock: Callable[[], float], start_time_unix: float, view: dict[str, Any] | None = None) -> LiveLoop:
+               clock: Callable[[], float], start_time_unix: float, view: dict[str, Any] | None = None,
+               sampler_map: Any = None) -> LiveLoop:
     from hara.anticipation import Anticipator
     from hara.live.loop import LiveLoop, check_model_fits
 
     for model in (recognizer, scorer, fallback):
         if model is not None:
             check_model_fits(model, scene)  # a scene from Motive may lack the objects the models know
-    anticipator = Anticipator(scorer, horizon_s=horizon_s) if anticipation_rate_hz > 0 else None
+    anticipator = Anticipator(scorer, horizon_s=horizon_s, sampler_map=sampler_map) if anticipation_rate_hz > 0 else None
+    if anticipator is not None and anticipator.uncovered:
+        say(f"note: no sampler makes futures of {', '.join(anticipator.uncovered)}, so they are never anticipated; "
+            "map them onto samplers with --sampler-map (docs/own-data.md).")
     loop = LiveLoop(recognizer, scene, rate_hz=rate_hz, smoother=_smoother(recognizer, smooth),
                     anticipator=anticipator, anticipation_rate_hz=anticipation_rate_hz or 1.0, publish=publish,
                     fallback=fallback, fallback_smoother=_smoother(fallback, smooth), gaze_timeout_s=gaze_timeout_s,
@@ -212,6 +216,9 @@ def _without_nan(value: Any) -> Any:
 @click.option("--force", is_flag=True, help="Overwrite the --record and --rerun-save files if they exist.")
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write counts, rates, skipped steps, latency percentiles, CPU and memory as JSON here at the end.")
+@click.option("--sampler-map", "sampler_map_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A YAML file mapping the scorer's labels to the thesis's samplers (samplers: {approach: "
+                   "reaching, ...}); without it the thesis's label names are used.")
 @click.option("--quiet", is_flag=True, help="No status line.")
 def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, natnet_host: str | None,
          lsl_names: tuple[str, ...], pupil_address: str | None, simulate: bool, minutes: float, seed: int, scene_file: Path | None,
@@ -220,7 +227,7 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
          anticipation_rate_hz: float, horizon_s: float, smooth: str, gaze_wait_s: float, fallback_file: Path | None,
          gaze_timeout_s: float, duration_s: float | None, rerun: bool, rerun_save: Path | None,
          record_path: Path | None, force: bool,
-         stats_path: Path | None, quiet: bool) -> None:
+         stats_path: Path | None, sampler_map_path: Path | None, quiet: bool) -> None:
     """Recognize (and anticipate) the activity on live streams and publish it on ZeroMQ.
 
     Frames come from Motive (--natnet, with Pupil Capture's gaze: --pupil), Lab Streaming
@@ -248,12 +255,16 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
     if record_path is not None:
         _check_record_path(record_path, force=force, live_source=live_source)
     recognizer, scorer, fallback = _load_models(model_files, fallback_file)
+    from hara.anticipation.labels import LabelSamplers, SamplerMap
+
+    sampler_map = SamplerMap.read(sampler_map_path) if sampler_map_path is not None else None
+    LabelSamplers.of(scorer.vocabulary_, sampler_map)  # a label the scorer lacks fails before any stream
     show = None if quiet else _status_shower()
     name = replay_path.stem if replay_path is not None else (f"live {natnet_host or lsl_names[0]}" if live_source
                                                               else "simulated")
     options = {"smooth": smooth, "rate_hz": rate_hz, "anticipation_rate_hz": anticipation_rate_hz,
                "horizon_s": horizon_s, "gaze_wait_s": gaze_wait_s, "gaze_timeout_s": gaze_timeout_s,
-               "view": _view_options(rerun, rerun_save, force, name)}
+               "view": _view_options(rerun, rerun_save, force, name), "sampler_map": sampler_map}
     if not live_source:
         from hara.live.loop import check_model_fits
 
