@@ -135,3 +135,10 @@ def test_gaze_missing_tells_data_with_gaze_from_data_without(lab, tmp_path):
     assert not gaze_missing(with_gaze)
     write_recording(tmp_path / "own.h5", own_take(seed=5, stand_ins=True))
     assert gaze_missing(load_sessions([tmp_path / "own.h5"]))
+
+
+def test_valid_fraction_of_other_vectors_and_of_inputs_without_a_mask(lab):
+    data = build_split(lab / "good", cache_dir=lab / "cache").train
+    relations = data.inputs("relations")
+    assert valid_fraction(relations) == pytest.approx(float(np.mean(relations.valid))) and valid_fraction(relations) > 0.5
+    assert valid_fraction(object()) == 1.0  # type: ignore[arg-type]

@@ -77,14 +77,16 @@ def split_warnings(split: DatasetSplit) -> list[str]:
 
 
 def valid_fraction(inputs: ModelInputs) -> float:
-    """The fraction of input values present: SVM vector columns, or sequence items (objects, joints, gaze)."""
-    if isinstance(inputs, SvmFeatures):
-        return float(inputs.valid.mean()) if inputs.valid.size else 0.0
+    """The fraction of input values present: columns of vectors (the SVM's, ``relations``, ...), or
+    sequence items (objects, joints, gaze); 1.0 for inputs of a kind that marks nothing missing."""
     if isinstance(inputs, SequenceInputs):
         masks = (inputs.objects_valid, inputs.joints_valid, inputs.gaze_valid)
         total = sum(mask.size for mask in masks)
         return float(sum(int(mask.sum()) for mask in masks) / total) if total else 0.0
-    raise HaraInputError(f"Cannot tell which values of {type(inputs).__name__} inputs are present.")
+    valid = getattr(inputs, "valid", None)
+    if isinstance(valid, np.ndarray):
+        return float(valid.mean()) if valid.size else 0.0
+    return 1.0
 
 
 def check_model_inputs(data: Dataset, *, kind: str, model: str, role: str = "training",
