@@ -149,7 +149,8 @@ def test_optitrack_and_pupil_relay_streams_map_by_labels_and_gaze_goes_through_t
 
 def test_streams_are_read_by_pyxdf_with_their_metadata(tmp_path):
     path, _, _, _ = _hara_file(tmp_path)
-    mocap, gaze = read_xdf_streams(path)
+    (mocap, gaze), warnings = read_xdf_streams(path)
+    assert warnings == ()
     assert (mocap.name, mocap.type, mocap.samples.shape, mocap.nominal_rate_hz) == ("hara-mocap", "MoCap",
                                                                                      (240, 16 * 7), RATE)
     assert mocap.labels[:2] == ("cup_x", "cup_y") and mocap.types[6] == "OrientationA" and mocap.units[0] == "meters"
@@ -223,3 +224,16 @@ def test_gaze_none_imports_the_motion_capture_only_and_relay_gaze_needs_a_headse
     write_xdf(tmp_path / "relay.xdf", [_mocap([0.0, 0.01]), relay])
     with pytest.raises(HaraInputError, match=r"Pupil's camera-frame gaze, and nothing tracks the headset"):
         import_xdf(tmp_path / "relay.xdf", scene=plain)
+
+
+def test_a_cut_off_file_imports_what_pyxdf_read_and_says_so_in_the_report(tmp_path, capsys):
+    times = np.arange(300) / RATE
+    whole = write_xdf(tmp_path / "whole.xdf", [_mocap(times, samples=np.tile([0, 0, 0, 0, 0, 0, 1.0], (300, 1)))])
+    cut = tmp_path / "cut.xdf"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    status, err = _cli(capsys, tmp_path, cut)
+    assert status == 0 and err == ""  # pyxdf's log lines go into the report, not to stderr
+    result = import_xdf(cut, scene=SCENE)
+    assert 0 < len(result.recording) < 300
+    np.testing.assert_array_equal(result.recording.times_s, times[:len(result.recording)])
+    assert any(note.startswith("pyxdf: found likely XDF file corruption") for note in result.report.notes)

@@ -27,6 +27,7 @@ time 0 is the motion-capture stream's first sample.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -114,27 +115,53 @@ def _channel_dicts(info: Mapping[str, Any]) -> list[Mapping[str, Any]]:
     return [c for c in found if isinstance(c, dict)] if isinstance(found, list) else []
 
 
-def read_xdf_streams(path: str | Path) -> tuple[XdfStream, ...]:
-    """The numeric streams of an XDF file, clock-synchronized by pyxdf (text streams are skipped).
+class _PyxdfWarnings(logging.Handler):
+    """Collects what pyxdf logs while it reads a file, for the import report instead of stderr."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if "Segments and clock-segments differ" not in message:  # expected without jitter removal
+            self.messages.append(message)
+
+
+def _load(source: Path) -> tuple[list[dict[str, Any]], tuple[str, ...]]:
+    import pyxdf
+
+    logger = logging.getLogger("pyxdf")
+    collected, propagate = _PyxdfWarnings(), logger.propagate
+    logger.addHandler(collected)
+    logger.propagate = False
+    try:
+        loaded, _ = pyxdf.load_xdf(str(source), synchronize_clocks=True, dejitter_timestamps=False,
+                                   handle_clock_resets=True)
+    except (OSError, ValueError, KeyError, IndexError, EOFError, RuntimeError, struct.error) as error:
+        raise HaraInputError(f"{source}: pyxdf cannot read this XDF file ({error}).") from error
+    finally:
+        logger.removeHandler(collected)
+        logger.propagate = propagate
+    return loaded, tuple(dict.fromkeys(collected.messages))
+
+
+def read_xdf_streams(path: str | Path) -> tuple[tuple[XdfStream, ...], tuple[str, ...]]:
+    """The numeric streams of an XDF file, clock-synchronized by pyxdf (text streams are skipped),
+    and the warnings pyxdf gave while reading it (a damaged or cut-off file: what it read up to there).
 
     Raises
     ------
     HaraInputError
         When the file is missing or not an XDF file pyxdf can read.
     """
-    import pyxdf
-
     source = Path(path)
     if not source.is_file():
         raise HaraInputError(f"{source}: no such file.")
     with source.open("rb") as handle:
         if handle.read(4) != b"XDF:":
             raise HaraInputError(f"{source}: is not an XDF file (it does not start with 'XDF:').")
-    try:
-        loaded, _ = pyxdf.load_xdf(str(source), synchronize_clocks=True, dejitter_timestamps=False,
-                                   handle_clock_resets=True)
-    except (OSError, ValueError, KeyError, IndexError, EOFError, RuntimeError, struct.error) as error:
-        raise HaraInputError(f"{source}: pyxdf cannot read this XDF file ({error}).") from error
+    loaded, warnings = _load(source)
     streams = []
     for raw in loaded:
         info = raw["info"]
@@ -150,7 +177,7 @@ def read_xdf_streams(path: str | Path) -> tuple[XdfStream, ...]:
             types=fields["type"], units=fields["unit"], samples=samples,
             times_s=np.asarray(raw["time_stamps"], dtype=np.float64).reshape(-1),
             nominal_rate_hz=float(_text(info, "nominal_srate") or 0.0), described=len(channels)))
-    return tuple(streams)
+    return tuple(streams), warnings
 
 
 def _pick(streams: Sequence[XdfStream], name: str | None, kind: str, source: Path) -> XdfStream | None:
@@ -312,7 +339,7 @@ def import_xdf(path: str | Path, *, scene: Scene, mapping: BodyMapping | None = 
         cannot be mapped.
     """
     source = Path(path)
-    streams = read_xdf_streams(source)
+    streams, warnings = read_xdf_streams(source)
     stream = _pick(streams, mocap, MOCAP_TYPE, source)
     if stream is None:
         raise HaraInputError(f"{source}: has no motion-capture stream (type {MOCAP_TYPE!r}); its streams: "
@@ -348,7 +375,8 @@ def import_xdf(path: str | Path, *, scene: Scene, mapping: BodyMapping | None = 
         Assumption("up axis", f"{up} up" + (", rotated to z up" if up == "y" else ""),
                    "given" if up != "z" else "hara's outlets stream z up", "--up"),
     ]
-    notes = [f"gaze: none ({'--gaze none' if gaze == NO_GAZE else f'no {GAZE_TYPE} stream'})"] \
+    notes = [f"pyxdf: {message}" for message in warnings]
+    notes += [f"gaze: none ({'--gaze none' if gaze == NO_GAZE else f'no {GAZE_TYPE} stream'})"] \
         if gaze_stream is None else []
     if gaze_stream is not None:
         placed = _gaze(gaze_stream, recording, headset, float(stamps[0]), source, far_distance_m)
