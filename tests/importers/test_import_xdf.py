@@ -90,8 +90,9 @@ def test_a_file_of_haras_own_streams_imports_back_exactly(tmp_path):
 
 
 def test_the_cli_writes_the_session_float32_exact(tmp_path, capsys):
-    path, poses, times, _ = _hara_file(tmp_path, extra=[Stream("Markers", "Markers", [{"label": "m"}],
-                                                               np.zeros((3, 1)), 5000.0 + np.arange(3))])
+    markers = Stream("Markers", "Markers", [{"label": "m"}], np.array([["start"], ["pour"], ["end"]]),
+                     5000.0 + np.arange(3), channel_format="string")
+    path, poses, times, _ = _hara_file(tmp_path, extra=[markers])
     (tmp_path / "lab.yaml").write_text(SCENE.to_yaml())
     status = main(["import", "xdf", str(path), "--scene", str(tmp_path / "lab.yaml"), "--out", str(tmp_path / "s.h5")])
     out, err = capsys.readouterr()
@@ -191,6 +192,9 @@ REFUSALS = [
     ("empty", lambda: [_mocap([], samples=np.zeros((0, 7)))], (), r"the stream 'OptiTrack' \(MoCap\) holds no samples"),
     ("incomplete body", lambda: [_mocap(np.arange(3) / RATE, channels=_optitrack_channels(["cup"])[:6],
                                         samples=np.zeros((3, 6)))], (), r"carries body 'cup' without its qw channels"),
+    ("text stream", lambda: [_mocap([0.0]), Stream("Markers", "MoCap", [{"label": "m"}], np.array([["a"]]),
+                                                    np.array([0.0]), channel_format="string")], ("--mocap", "Markers"),
+     r"the stream 'Markers' \(MoCap\) carries text; hara reads numeric streams"),
     ("two mocap", lambda: [_mocap([0.0]), _mocap([0.0])], (), r"holds 2 MoCap streams .* name one with --mocap"),
     ("unknown gaze", lambda: [_mocap([0.0, 0.1]), Stream("eyes", "Gaze", [{"label": "pupil"}], np.zeros((2, 1)),
                                                           np.array([0.0, 0.1]))], (),

@@ -69,14 +69,15 @@ def write_xdf(path: Path, streams: Sequence[Stream], *, chunk_samples: int = 50)
     for number, stream in enumerate(streams, start=1):
         out += _chunk(2, struct.pack("<I", number) + _header_xml(stream).encode())
     for number, stream in enumerate(streams, start=1):
-        dtype = np.dtype(_FORMATS[stream.channel_format])
-        values = np.asarray(stream.samples).astype(dtype)
+        text = stream.channel_format == "string"
+        values = np.asarray(stream.samples, dtype=object if text else np.dtype(_FORMATS[stream.channel_format]))
         for start in range(0, values.shape[0], chunk_samples):
             body = bytearray(struct.pack("<I", number))
             part = values[start:start + chunk_samples]
             body += _varlen(part.shape[0])
             for stamp, row in zip(stream.times_s[start:start + chunk_samples], part, strict=True):
-                body += b"\x08" + struct.pack("<d", float(stamp)) + row.tobytes()
+                body += b"\x08" + struct.pack("<d", float(stamp))
+                body += b"".join(_varlen(len(v.encode())) + v.encode() for v in row) if text else row.tobytes()
             out += _chunk(3, bytes(body))
         out += _chunk(5, _BOUNDARY)
         for collected, offset in stream.clock_offsets:

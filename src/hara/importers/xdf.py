@@ -83,6 +83,8 @@ class XdfStream:
     nominal_rate_hz : float
     described : int
         How many channels ``desc/channels`` describes (C when it describes them all).
+    text : bool
+        A text stream (event markers): its samples are not read, shape (n, 0).
     """
 
     name: str
@@ -95,6 +97,7 @@ class XdfStream:
     times_s: FloatArray
     nominal_rate_hz: float
     described: int
+    text: bool = False
 
     @property
     def title(self) -> str:
@@ -147,7 +150,7 @@ def _load(source: Path) -> tuple[list[dict[str, Any]], tuple[str, ...]]:
 
 
 def read_xdf_streams(path: str | Path) -> tuple[tuple[XdfStream, ...], tuple[str, ...]]:
-    """The numeric streams of an XDF file, clock-synchronized by pyxdf (text streams are skipped),
+    """The streams of an XDF file, clock-synchronized by pyxdf (text streams without their samples),
     and the warnings pyxdf gave while reading it (a damaged or cut-off file: what it read up to there).
 
     Raises
@@ -165,18 +168,19 @@ def read_xdf_streams(path: str | Path) -> tuple[tuple[XdfStream, ...], tuple[str
     streams = []
     for raw in loaded:
         info = raw["info"]
-        if _text(info, "channel_format") == "string":
-            continue
-        count = int(_text(info, "channel_count") or 0)
+        text = _text(info, "channel_format") == "string"
+        count = 0 if text else int(_text(info, "channel_count") or 0)
         channels = _channel_dicts(info)
         fields = {key: tuple(_padded([_text(c, key) for c in channels], count))
                   for key in ("label", "object", "type", "unit")}
-        samples = np.asarray(raw["time_series"], dtype=np.float64).reshape(-1, count)
+        samples = np.zeros((len(raw["time_stamps"]), 0)) if text else \
+            np.asarray(raw["time_series"], dtype=np.float64).reshape(-1, count)
         streams.append(XdfStream(
             name=_text(info, "name"), type=_text(info, "type"), labels=fields["label"], objects=fields["object"],
             types=fields["type"], units=fields["unit"], samples=samples,
             times_s=np.asarray(raw["time_stamps"], dtype=np.float64).reshape(-1),
-            nominal_rate_hz=float(_text(info, "nominal_srate") or 0.0), described=len(channels)))
+            nominal_rate_hz=float(_text(info, "nominal_srate") or 0.0), described=count if text else len(channels),
+            text=text))
     return tuple(streams), warnings
 
 
@@ -189,8 +193,10 @@ def _pick(streams: Sequence[XdfStream], name: str | None, kind: str, source: Pat
         if len(named) > 1:
             raise HaraInputError(f"{source}: holds {len(named)} streams named {name!r}; hara cannot tell them apart.")
         stream = named[0]
+        if stream.text:
+            raise HaraInputError(f"{source}: the stream {stream.title} carries text; hara reads numeric streams.")
     else:
-        typed = [s for s in streams if s.type.lower() == kind.lower()]
+        typed = [s for s in streams if s.type.lower() == kind.lower() and not s.text]
         if len(typed) > 1:
             option = "--mocap" if kind == MOCAP_TYPE else "--gaze"
             raise HaraInputError(f"{source}: holds {len(typed)} {kind} streams ({', '.join(s.title for s in typed)}); "
