@@ -140,7 +140,7 @@ class SimulatedFrames:
     """An endless simulated session as the stand-in Motive's feed: frames made chunk by chunk, memory flat."""
 
     def __init__(self, scenario: Any, seed: int) -> None:
-        from hara.capture.natnet.scene_frames import model_definitions_for
+        from hara.capture.natnet.scene_frames import FrameMaker, model_definitions_for
         from hara.sim import SimulatedSession
 
         self.session = SimulatedSession(duration_s=None, seed=seed, scenario=scenario)
@@ -152,10 +152,9 @@ class SimulatedFrames:
         self._chunk: Any = None
         self._first = 0
         self._head = self.scene.skeleton.index(self.scene.skeleton.head)
+        self._frames = FrameMaker(self.scene)
 
     def frame_at(self, index: int) -> Any:
-        from hara.capture.natnet.scene_frames import frame_from_poses
-
         while self._chunk is None or index >= self._first + self._chunk.times_s.size:
             if self._chunk is not None:
                 self._first += self._chunk.times_s.size
@@ -165,8 +164,8 @@ class SimulatedFrames:
             raise HaraInputError("The simulated feed streams forward only.")
         chunk = self._chunk
         headset = chunk.joint_poses[row, self._head] if self._head is not None and self.scene.headset_id else None
-        return frame_from_poses(index + 1, float(chunk.times_s[row]), chunk.object_poses[row], chunk.joint_poses[row],
-                                self.scene, headset_pose=headset)
+        return self._frames.frame(index + 1, float(chunk.times_s[row]), chunk.object_poses[row],
+                                  chunk.joint_poses[row], headset)
 
 
 class SimulatedGaze:

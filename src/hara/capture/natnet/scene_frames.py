@@ -38,7 +38,14 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara.capture.natnet.descriptions import ModelDefinitions, RigidBodyDescription, SkeletonDescription
-from hara.capture.natnet.frames import FrameOfData, RigidBodyArrays, SkeletonData
+from hara.capture.natnet.frames import (
+    NO_MARKERS,
+    NO_POSITIONS,
+    FrameOfData,
+    RigidBodyArrays,
+    SkeletonData,
+    trusted_constructor,
+)
 from hara.errors import HaraInputError
 from hara.recording import Recording
 from hara.scene import MOTIVE_UPPER_BODY_BONES, Scene
@@ -46,7 +53,7 @@ from hara.scene import MOTIVE_UPPER_BODY_BONES, Scene
 SKELETON_ID = 1
 SKELETON_NAME = "Skeleton"
 HEADSET_NAME = "headset"
-_IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+_UNTRACKED = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])  # what an untracked body is sent as: origin, identity
 _BONE_ID_MASK = 0xFFFF
 
 
@@ -128,11 +135,15 @@ def model_definitions_for(scene: Scene) -> ModelDefinitions:
     return ModelDefinitions(tuple(descriptions))
 
 
+#: The stand-in makes a frame per frame (up to 1200 a second at 10x): its arrays have their dtypes and
+#: shapes by construction, so the checks of the public constructor are skipped.
+_new_rigid_body_arrays = trusted_constructor(RigidBodyArrays)
+
+
 def _rigid_body_arrays(ids: NDArray[np.int32], poses: NDArray[np.float64]) -> RigidBodyArrays:
     valid = np.asarray(np.isfinite(poses).all(axis=1), dtype=np.bool_)
-    positions = np.where(valid[:, None], poses[:, :3], 0.0).astype(np.float32)
-    orientations = np.where(valid[:, None], poses[:, 3:], _IDENTITY).astype(np.float32)
-    return RigidBodyArrays(ids, positions, orientations, np.zeros(len(ids), dtype=np.float32), valid)
+    sent = np.where(valid[:, None], poses, _UNTRACKED).astype(np.float32)
+    return _new_rigid_body_arrays(ids, sent[:, :3], sent[:, 3:], np.zeros(len(ids), dtype=np.float32), valid)
 
 
 def _frame(
@@ -152,7 +163,8 @@ def _frame(
     if layout.bone_joints.size:
         skeletons = (SkeletonData(SKELETON_ID, _rigid_body_arrays(layout.bone_ids, joint_poses[layout.bone_joints])),)
     return FrameOfData(
-        frame_number, rigid_bodies=bodies, skeletons=skeletons, timestamp_s=float(timestamp_s), params=params
+        frame_number, rigid_bodies=bodies, skeletons=skeletons, timestamp_s=float(timestamp_s), params=params,
+        other_markers=NO_POSITIONS, labeled_markers=NO_MARKERS,
     )
 
 
@@ -206,6 +218,25 @@ def frame_from_poses(
         _poses(joint_poses, len(scene.skeleton.joints), "joint poses"),
         headset,
     )
+
+
+class FrameMaker:
+    """The NatNet frames of one scene's poses, as :func:`frame_from_poses` makes them, for a stream: the
+    layout is worked out once and the poses are not checked (they come from a recording of the scene).
+
+    Raises
+    ------
+    HaraInputError
+        When rigid-body ids collide (see :func:`model_definitions_for`).
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        self._layout = _layout(scene)
+
+    def frame(self, frame_number: int, timestamp_s: float, object_poses: NDArray[np.float64],
+              joint_poses: NDArray[np.float64], headset_pose: NDArray[np.float64] | None = None) -> FrameOfData:
+        """The frame of object poses (N, 7), joint poses (J, 7) and the headset's (7,) or None (untracked)."""
+        return _frame(self._layout, frame_number, timestamp_s, object_poses, joint_poses, headset_pose)
 
 
 def _rows(ids: NDArray[np.int32], wanted: NDArray[np.int64]) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
