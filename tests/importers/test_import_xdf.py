@@ -5,7 +5,12 @@ The XDF files are written here (xdf_files.write_xdf) and read by pyxdf itself.
 
 from __future__ import annotations
 
+import importlib
+import os
 import re
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -241,3 +246,62 @@ def test_a_cut_off_file_imports_what_pyxdf_read_and_says_so_in_the_report(tmp_pa
     assert 0 < len(result.recording) < 300
     np.testing.assert_array_equal(result.recording.times_s, times[:len(result.recording)])
     assert any(note.startswith("pyxdf: found likely XDF file corruption") for note in result.report.notes)
+
+
+LSL_CONFIG = Path(__file__).parents[1] / "capture" / "lsl_api.cfg"
+
+
+@pytest.fixture
+def lsl_outlets():
+    """hara's LSL outlet classes, with liblsl kept on this machine (tests/capture/lsl_api.cfg, as test_lsl.py)."""
+    if "pylsl" in sys.modules and os.environ.get("LSLAPICFG") != str(LSL_CONFIG):
+        pytest.skip("pylsl was imported under another liblsl configuration")
+    os.environ["LSLAPICFG"] = str(LSL_CONFIG)
+    try:
+        importlib.import_module("pylsl")
+    except (ImportError, RuntimeError, OSError) as error:
+        pytest.skip(f"pylsl cannot load liblsl: {error}")
+    from hara.capture.lsl import GazeOutlet, MocapOutlet
+
+    return MocapOutlet, GazeOutlet
+
+
+class _Pushed:
+    """Stands in for a pylsl outlet: keeps what hara's outlet pushes (what LabRecorder's inlet receives)."""
+
+    def __init__(self):
+        self.samples, self.times = [], []
+
+    def push_chunk(self, samples, timestamp):
+        self.samples.append(np.array(samples))
+        self.times.extend(timestamp)
+
+
+def test_what_hara_serve_streams_over_lsl_imports_back_float32_exact(tmp_path, lsl_outlets):
+    mocap_outlet_class, gaze_outlet_class = lsl_outlets
+    rng = np.random.default_rng(9)
+    frames = 120
+    objects = _poses(rng, frames, len(SCENE.objects)).astype(np.float64) + 1e-9  # not float32 values yet
+    joints = _poses(rng, frames, len(SCENE.skeleton.joints)).astype(np.float64)
+    headset = _poses(rng, frames, 1)[:, 0].astype(np.float64)
+    times = 800.0 + np.arange(frames) / RATE
+    streams = []
+    with mocap_outlet_class(SCENE, "hara-mocap-xdf") as mocap, gaze_outlet_class("hara-gaze-xdf") as gaze:
+        for outlet, push in ((mocap, lambda: mocap.push(times, objects, joints, headset_poses=headset)),
+                             (gaze, lambda: gaze.push(times[::2], objects[::2, 0, :3], objects[::2, 1, :3],
+                                                      np.full(frames // 2, 0.8)))):
+            header = outlet._outlet.get_info().as_xml()  # the header LabRecorder writes (its inlet's info)
+            pushed = _Pushed()
+            outlet._outlet = pushed
+            push()
+            info = ET.fromstring(header)
+            streams.append(Stream(info.findtext("name"), info.findtext("type"), [], np.concatenate(pushed.samples),
+                                  np.array(pushed.times), channel_format=info.findtext("channel_format"),
+                                  header_xml=header))
+    path = write_xdf(tmp_path / "served.xdf", streams)
+    rec = import_xdf(path, scene=SCENE).recording
+    np.testing.assert_array_equal(rec.object_poses, objects.astype(np.float32).astype(np.float64))
+    np.testing.assert_array_equal(rec.joint_poses, joints.astype(np.float32).astype(np.float64))
+    np.testing.assert_array_equal(rec.times_s, times - times[0])
+    np.testing.assert_array_equal(rec.gaze.origins, objects[::2, 0, :3])
+    np.testing.assert_array_equal(rec.gaze.times_s, times[::2] - times[0])

@@ -35,6 +35,8 @@ class Stream:
     channel_count: int | None = None
     #: (collection time, offset) pairs: the receiver's clock = the sender's + offset.
     clock_offsets: Sequence[tuple[float, float]] = field(default_factory=list)
+    #: The StreamHeader XML as given (LabRecorder writes the inlet's ``info().as_xml()``); None: made here.
+    header_xml: str | None = None
 
 
 def _varlen(number: int) -> bytes:
@@ -67,7 +69,8 @@ def write_xdf(path: Path, streams: Sequence[Stream], *, chunk_samples: int = 50)
     out += _chunk(1, b'<?xml version="1.0"?><info><version>1.0</version>'
                      b"<datetime>2026-12-18T04:00:00+0000</datetime></info>")
     for number, stream in enumerate(streams, start=1):
-        out += _chunk(2, struct.pack("<I", number) + _header_xml(stream).encode())
+        header = stream.header_xml if stream.header_xml is not None else _header_xml(stream)
+        out += _chunk(2, struct.pack("<I", number) + header.encode())
     for number, stream in enumerate(streams, start=1):
         text = stream.channel_format == "string"
         values = np.asarray(stream.samples, dtype=object if text else np.dtype(_FORMATS[stream.channel_format]))
