@@ -33,6 +33,7 @@ from hara.capture.natnet import (
 )
 from hara.capture.natnet.client import NatNetClient
 from hara.capture.natnet.scene_frames import (
+    FrameMaker,
     RecordingFeed,
     SceneMapping,
     body_poses,
@@ -217,6 +218,18 @@ def test_a_batch_of_frames_of_mixed_layouts_reads_as_each_frame_alone() -> None:
     assert np.isnan(got_joints[1]).all() and np.isfinite(got_joints[0]).all()
     assert np.isnan(mapping.poses_of_frames(frames[:2])[2]).all()  # no headset asked for
     assert [part.shape for part in mapping.poses_of_frames([])] == [(0, 9, 7), (0, 13, 7), (0, 7)]
+
+
+def test_a_frame_maker_makes_the_frames_of_frame_from_poses() -> None:
+    scene, rng = default_scene(), np.random.default_rng(5)
+    maker = FrameMaker(scene)
+    for number in range(1, 6):
+        objects, joints, headset = rng.uniform(-2, 2, (9, 7)), rng.uniform(-2, 2, (13, 7)), rng.uniform(-1, 1, 7)
+        objects[rng.random(9) < 0.3, 2] = np.nan
+        made = maker.frame(number, number / 120, objects, joints, headset if number % 2 else None)
+        assert made == frame_from_poses(number, number / 120, objects, joints, scene,
+                                        headset_pose=headset if number % 2 else None)
+        assert np.array_equal(made.rigid_bodies.tracking_valid[:9], np.isfinite(objects).all(axis=1))
 
 
 def renamed(scene: Scene, offset: int) -> Scene:
