@@ -204,14 +204,15 @@ def _pick(streams: Sequence[XdfStream], name: str | None, kind: str, source: Pat
         if not typed:
             return None
         stream = typed[0]
+    hint = " Pass --gaze none to import the motion capture only." if kind == GAZE_TYPE else ""
     if stream.described != stream.samples.shape[1]:
         raise HaraInputError(f"{source}: the stream {stream.title} has {stream.samples.shape[1]} channels but its "
-                             f"metadata (desc/channels) describes {stream.described}; hara needs each channel's label.")
+                             f"metadata (desc/channels) describes {stream.described}; hara needs each channel's label.{hint}")
     if not stream.times_s.size:
-        raise HaraInputError(f"{source}: the stream {stream.title} holds no samples.")
+        raise HaraInputError(f"{source}: the stream {stream.title} holds no samples.{hint}")
     if not np.isfinite(stream.times_s).all():
         raise HaraInputError(f"{source}: the stream {stream.title} has a timestamp that is not a number, at sample "
-                             f"{int(np.flatnonzero(~np.isfinite(stream.times_s))[0])}.")
+                             f"{int(np.flatnonzero(~np.isfinite(stream.times_s))[0])}.{hint}")
     return stream
 
 
