@@ -200,6 +200,8 @@ REFUSALS = [
     ("empty gaze", lambda: [_mocap([0.0, 0.1]), Stream("eyes", "Gaze", [{"label": c} for c in GAZE_CHANNELS],
                                                         np.zeros((0, 7)), np.zeros(0), channel_format="double64")], (),
      r"the stream 'eyes' \(Gaze\) holds no samples. Pass --gaze none to import the motion capture only"),
+    ("unmapped body", lambda: [_mocap([0.0, 0.1], channels=_optitrack_channels(["Wand"]))], (),
+     r"the rigid body 'Wand' matches no object or joint of the scene .* --drop-unmapped"),
     ("text stream", lambda: [_mocap([0.0]), Stream("Markers", "MoCap", [{"label": "m"}], np.array([["a"]]),
                                                     np.array([0.0]), channel_format="string")], ("--mocap", "Markers"),
      r"the stream 'Markers' \(MoCap\) carries text; hara reads numeric streams"),
@@ -236,6 +238,18 @@ def test_gaze_none_imports_the_motion_capture_only_and_relay_gaze_needs_a_headse
     write_xdf(tmp_path / "relay.xdf", [_mocap([0.0, 0.01]), relay])
     with pytest.raises(HaraInputError, match=r"Pupil's camera-frame gaze, and nothing tracks the headset"):
         import_xdf(tmp_path / "relay.xdf", scene=plain)
+    # a body 'headset' in the stream (as hara's outlets send it) places the relay's gaze
+    for name, value in (("eye_center0_3d", (10.0, 0, 0)), ("eye_center1_3d", (10.0, 0, 0)),
+                        ("gaze_point_3d", (10.0, 0, 500))):
+        relay.samples[:, [PUPIL_RELAY_CHANNELS.index(f"{name}_{a}") for a in "xyz"]] = value
+    relay.samples[:, PUPIL_RELAY_CHANNELS.index("confidence")] = 1.0
+    cup_and_headset_mm = np.tile([0, 0, 0, 0, 0, 0, 1.0, 500.0, 0, 1500, 0, 0, 0, 1], (2, 1))
+    mocap = _mocap([0.0, 0.01], channels=_optitrack_channels(["cup", "headset"]), samples=cup_and_headset_mm)
+    write_xdf(tmp_path / "relay.xdf", [mocap, relay])
+    placed = import_xdf(tmp_path / "relay.xdf", scene=plain)
+    np.testing.assert_allclose(placed.recording.gaze.origins, [[0.51, 0.0, 1.5]] * 2, atol=1e-12)
+    np.testing.assert_allclose(placed.recording.gaze.far_points, [[0.51, 0.0, 11.5]] * 2, atol=1e-12)
+    assert "the mocap stream's body 'headset'" in placed.report.assumption("headset").value
 
 
 def test_a_cut_off_file_imports_what_pyxdf_read_and_says_so_in_the_report(tmp_path, capsys):
@@ -308,3 +322,12 @@ def test_what_hara_serve_streams_over_lsl_imports_back_float32_exact(tmp_path, l
     np.testing.assert_array_equal(rec.times_s, times - times[0])
     np.testing.assert_array_equal(rec.gaze.origins, objects[::2, 0, :3])
     np.testing.assert_array_equal(rec.gaze.times_s, times[::2] - times[0])
+
+
+def test_drop_unmapped_leaves_out_bodies_the_scene_does_not_have(tmp_path):
+    samples = np.tile([0.1, 0.2, 0.3, 0, 0, 0, 1.0, 9.0, 9.0, 9.0, 0, 0, 0, 1.0], (3, 1))
+    path = write_xdf(tmp_path / "wand.xdf", [_mocap(np.arange(3) / RATE, channels=_optitrack_channels(["cup", "Wand"]),
+                                                    samples=samples)])
+    result = import_xdf(path, scene=SCENE, drop_unmapped=True)
+    np.testing.assert_allclose(result.recording.object_poses[:, 0, :3], [[1e-4, 2e-4, 3e-4]] * 3)  # mm
+    assert "rigid body 'Wand' (matches no object or joint of the scene)" in result.report.dropped
