@@ -15,8 +15,10 @@ from hara_testing import make_recording, run_cli
 def test_features_warn_when_most_values_are_invalid(tmp_path, capsys):
     rec = make_recording(600)
     gaze = rec.gaze
+    lost = rec.joint_poses.copy()
+    lost[60:] = np.nan  # the hands and head are lost after the first tenth
     untracked = dataclasses.replace(
-        rec, joint_poses=np.full_like(rec.joint_poses, np.nan),  # no hands, no head
+        rec, joint_poses=lost,
         gaze=GazeStream(gaze.times_s, gaze.origins, gaze.far_points, np.zeros_like(gaze.confidence)))
     write_recording(tmp_path / "bad.h5", untracked)
     status, out, err = run_cli(capsys, "features", tmp_path / "bad.h5", "--out", tmp_path / "f.h5", "--no-cache")
@@ -35,3 +37,14 @@ def test_features_do_not_warn_when_most_values_are_valid(tmp_path, capsys):
     assert status == 0, err
     assert read_feature_file(tmp_path / "f.h5")[0].features.valid.mean() >= 0.5
     assert "warning" not in err and "wrote features of 1 sessions" in out
+
+
+def test_features_refuse_when_every_value_is_missing_and_write_nothing(tmp_path, capsys):
+    rec = make_recording(600)
+    nothing = dataclasses.replace(rec, joint_poses=np.full_like(rec.joint_poses, np.nan),
+                                  object_poses=np.full_like(rec.object_poses, np.nan), gaze=GazeStream.empty())
+    write_recording(tmp_path / "empty.h5", nothing)
+    status, out, err = run_cli(capsys, "features", tmp_path / "empty.h5", "--out", tmp_path / "f.h5", "--no-cache")
+    assert status == 2 and not (tmp_path / "f.h5").exists()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "every feature value of" in lines[0] and "nothing was written" in lines[0]

@@ -55,15 +55,20 @@ def features(
         result, from_cache = session_features(session, rate_hz=rate_hz, cache_dir=cache)
         results.append(result)
         cached += from_cache
+    values = sum(r.features.valid.size for r in results)
+    valid = sum(int(r.features.valid.sum()) for r in results) / values if values else 0.0
+    from hara.data.checks import STAND_IN_FIX
+
+    if valid == 0.0:
+        raise HaraInputError(f"every feature value of {', '.join(str(s) for s in sessions)} is missing (the vector "
+                             f"picks its objects by the hands and the gaze, and nothing tracks them); nothing was written. If the hands are rigid bodies, "
+                             f"{STAND_IN_FIX}.")
     write_feature_file(out, results, rate_hz=rate_hz, force=force)
     samples = sum(r.times_s.size for r in results)
     click.echo(f"wrote features of {len(results)} sessions ({samples} samples at {rate_hz:g} Hz, "
                f"{cached} from the cache) to {out}")
-    values = sum(r.features.valid.size for r in results)
-    valid = sum(int(r.features.valid.sum()) for r in results) / values if values else 0.0
     if valid < MOSTLY_VALID:
         from hara.cli.common import warn
-        from hara.data.checks import STAND_IN_FIX
 
         warn(f"only {100 * valid:.1f} % of the feature values are valid (the rest are missing and become 0 for "
              f"the models); check the tracking with hara info, and if the hands are rigid bodies, {STAND_IN_FIX}.")
