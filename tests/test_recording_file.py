@@ -225,3 +225,19 @@ def test_read_recording_header_refuses_a_file_that_is_not_a_recording(tmp_path: 
     path.write_bytes(b"not hdf5 at all")
     with pytest.raises(HaraInputError, match="not an HDF5 file"):
         read_recording_header(path)
+
+
+def test_a_scene_without_joints_is_written_and_read_back(tmp_path: Path) -> None:
+    import dataclasses
+
+    from hara.scene import Skeleton
+    from hara_testing import make_recording
+
+    recording = make_recording(50)
+    scene = dataclasses.replace(recording.scene, skeleton=Skeleton(joints=(), head=None, left_hand=None,
+                                                                    right_hand=None))
+    bare = dataclasses.replace(recording, scene=scene, joint_poses=np.zeros((50, 0, 7)))
+    write_recording(tmp_path / "bare.h5", bare)
+    back = read_recording(tmp_path / "bare.h5")
+    assert back.joint_poses.shape == (50, 0, 7) and back.scene.skeleton.joints == ()
+    np.testing.assert_array_equal(back.object_poses, bare.object_poses.astype(np.float32))

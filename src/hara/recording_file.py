@@ -127,10 +127,10 @@ class RecordingWriter:
                                      "compression_opts": 1, "shuffle": True}
         mocap.create_dataset("times_s", shape=(0,), maxshape=(None,), chunks=(1200,), dtype=np.float64,
                              fillvalue=nan)
-        mocap.create_dataset("object_poses", shape=(0, n_objects, 7), maxshape=(None, n_objects, 7),
-                             chunks=(1200, n_objects, 7), **pose_opts)
-        mocap.create_dataset("joint_poses", shape=(0, n_joints, 7), maxshape=(None, n_joints, 7),
-                             chunks=(1200, n_joints, 7), **pose_opts)
+        for name, count in (("object_poses", n_objects), ("joint_poses", n_joints)):
+            # HDF5 chunks need a positive size: a scene without joints (or objects) gets a growable axis.
+            mocap.create_dataset(name, shape=(0, count, 7), maxshape=(None, count if count else None, 7),
+                                 chunks=(1200, max(count, 1), 7), **pose_opts)
         if self.device_clocks:
             mocap.create_dataset("device_times_s", shape=(0,), maxshape=(None,), chunks=(1200,), dtype=np.float64,
                                  fillvalue=nan)
