@@ -5,6 +5,7 @@ The XDF files are written here (xdf_files.write_xdf) and read by pyxdf itself.
 
 from __future__ import annotations
 
+import gzip
 import importlib
 import os
 import re
@@ -331,3 +332,15 @@ def test_drop_unmapped_leaves_out_bodies_the_scene_does_not_have(tmp_path):
     result = import_xdf(path, scene=SCENE, drop_unmapped=True)
     np.testing.assert_allclose(result.recording.object_poses[:, 0, :3], [[1e-4, 2e-4, 3e-4]] * 3)  # mm
     assert "rigid body 'Wand' (matches no object or joint of the scene)" in result.report.dropped
+
+
+def test_a_compressed_xdfz_file_imports_like_the_plain_one(tmp_path):
+    path, poses, times, _ = _hara_file(tmp_path)
+    packed = tmp_path / "hara.xdfz"
+    packed.write_bytes(gzip.compress(path.read_bytes()))
+    plain, compressed = import_xdf(path, scene=SCENE).recording, import_xdf(packed, scene=SCENE).recording
+    np.testing.assert_array_equal(compressed.object_poses, plain.object_poses)
+    np.testing.assert_array_equal(compressed.gaze.times_s, plain.gaze.times_s)
+    (tmp_path / "broken.xdfz").write_bytes(gzip.compress(b"XDF:")[:12])
+    with pytest.raises(HaraInputError, match=r"broken.xdfz: pyxdf cannot read this XDF file"):
+        import_xdf(tmp_path / "broken.xdfz", scene=SCENE)

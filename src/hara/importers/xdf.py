@@ -162,8 +162,9 @@ def read_xdf_streams(path: str | Path) -> tuple[tuple[XdfStream, ...], tuple[str
     if not source.is_file():
         raise HaraInputError(f"{source}: no such file.")
     with source.open("rb") as handle:
-        if handle.read(4) != b"XDF:":
-            raise HaraInputError(f"{source}: is not an XDF file (it does not start with 'XDF:').")
+        magic = handle.read(4)
+    if magic != b"XDF:" and not magic.startswith(b"\x1f\x8b"):  # .xdfz: gzip-compressed XDF
+        raise HaraInputError(f"{source}: is not an XDF file (it does not start with 'XDF:', nor is it gzip-compressed).")
     loaded, warnings = _load(source)
     streams = []
     for raw in loaded:
