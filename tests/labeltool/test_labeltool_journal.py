@@ -66,6 +66,21 @@ def test_the_autosaver_writes_within_its_interval_and_removes_the_journal_when_s
     assert saver.tick() and not journal_path(session_file).exists()
 
 
+def test_the_interval_is_not_missed_by_floating_point_rounding(session_file):
+    session, _ = LabelSession.open(session_file)
+    clock = FakeClock()
+    session.autosaver = Autosaver(session.editor, session_file, interval_s=1.0, clock=clock)
+    clock.now = 0.1 + 0.2  # 0.30000000000000004
+    session.editor.split(2.5)
+    assert session.autosaver.tick()
+    session.editor.split(7.5)
+    clock.now += 1.0 - 0.1  # the clock reads 1.2000000000000002: 0.9 s after the write, not yet due
+    assert not session.autosaver.tick()
+    clock.now = 1.3  # 1.3 - 0.30000000000000004 = 0.9999999999999999: the interval has passed
+    assert session.autosaver.tick()
+    assert read_journal(journal_path(session_file)).segments.labels == session.editor.segments().labels
+
+
 def test_saving_stores_the_labels_and_reopening_offers_a_newer_journal(session_file):
     session, _ = LabelSession.open(session_file)
     session.editor.split(2.0)

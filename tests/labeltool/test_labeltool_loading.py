@@ -64,7 +64,7 @@ def test_the_window_is_usable_before_the_frames_arrive(qtbot, sessions, held_fra
     assert window.position_s == pytest.approx(10.0 + 1 / 120)
     window.do_split()
     assert 10.0 + 1 / 120 in editor.boundaries_s
-    assert "frame 1202 of 4800" in window.position_info.text() and "[*]" in window.windowTitle()
+    assert "frame 1202 of 4800" in window.info.text() and "[*]" in window.windowTitle()
     held_frames.set()
     qtbot.waitUntil(lambda: window.frames_loaded, timeout=10000)
     assert window.scene_view is not None and window.scene_view.kind == "2d" and not window.scene_placeholder.isVisible()

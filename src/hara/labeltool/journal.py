@@ -207,7 +207,8 @@ class Autosaver:
         A state equal to the saved file removes the journal instead. Returns whether it wrote.
         """
         now = self._clock()
-        if not self.pending or (not force and now - self._last_write < self.interval_s):
+        # a nanosecond of slack: clock readings summed in floating point may fall short of the interval by rounding
+        if not self.pending or (not force and now - self._last_write < self.interval_s - 1e-9):
             return False
         if self.editor.is_saved:
             remove_journal(self.session_path)

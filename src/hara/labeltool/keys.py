@@ -6,6 +6,7 @@ Each :class:`Key` names an action of :class:`hara.labeltool.window.LabelWindow` 
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 
 
@@ -97,3 +98,21 @@ def help_markdown() -> str:
     lines = ["| keys | what |", "|---|---|"]
     lines += [f"| {keys} | {what} |" for _, keys, what in help_rows()]
     return "\n".join(lines)
+
+
+def help_html() -> str:
+    """The keys as two columns of tables (playback and navigation; editing and files)."""
+    columns: dict[bool, list[str]] = {False: [], True: []}
+    group = None
+    for heading, keys, what in help_rows():
+        right = heading in ("Edit", "File")
+        if heading != group:
+            group = heading
+            columns[right].append(f"<tr><td colspan=2><br><b>{html.escape(heading)}</b></td></tr>")
+        columns[right].append(f"<tr><td style='padding-right:14px'><code>{html.escape(keys)}</code></td>"
+                              f"<td>{html.escape(what)}</td></tr>")
+    tables = "".join(f"<td valign='top' style='padding-right:40px'><table>{''.join(rows)}</table></td>"
+                     for rows in columns.values())
+    return ("<h3>hara label: keys</h3><p>Drag the boundaries in the detail strip; click or drag the bars to "
+            "seek; the mouse wheel on the detail strip changes its width. Esc closes this help.</p>"
+            f"<table><tr>{tables}</tr></table>")

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from hara.geometry import box_corners, matrices_from_quaternions
 from hara.recording import GAZE_MAX_GAP_S, GazeStream, Recording, align_gaze
+from hara.recording_file import RecordingHeader
 from hara.scene import SceneObject
 from hara.viz.shapes import BOX_FACES, bone_pairs, bone_segments, gaze_segments
 
@@ -61,6 +62,21 @@ class SceneFrame:
 def frame_index(times_s: NDArray[np.float64], time_s: float) -> int:
     """The frame shown at ``time_s``: the latest at or before it (the first before the start)."""
     return int(np.clip(np.searchsorted(times_s, time_s, side="right") - 1, 0, max(times_s.size - 1, 0)))
+
+
+def header_frame_period_s(header: RecordingHeader | None) -> float:
+    """The mean time between a file's frames from its header, seconds (1/120 without two frames)."""
+    if header is None or header.n_frames < 2:
+        return 1.0 / 120.0
+    return (header.last_time_s - header.first_time_s) / (header.n_frames - 1)
+
+
+def header_frame_index(header: RecordingHeader | None, time_s: float) -> int:
+    """:func:`frame_index` from a file's header alone, for frames evenly spaced (while the frames load)."""
+    if header is None or header.n_frames < 2:
+        return 0
+    index = np.floor((time_s - header.first_time_s) / header_frame_period_s(header) + 1e-6)  # a frame's own time
+    return int(np.clip(index, 0, header.n_frames - 1))
 
 
 def scene_frame(recording: Recording, frame: int, *, trail_s: float = TRAIL_S) -> SceneFrame:

@@ -358,6 +358,46 @@ class DetailStrip(QtWidgets.QWidget):
                 item.hide()
 
 
+class PositionLine(QtWidgets.QWidget):
+    """The line above the strips: the time and frame (plain text, every step), then the segment's (rich text).
+
+    The time changes at every step: a plain-text label of fixed width neither lays out rich
+    text nor makes the layout move the widgets around it; the segment's text is set only when
+    it changes.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.position = QtWidgets.QLabel()
+        self.position.setTextFormat(QtCore.Qt.TextFormat.PlainText)
+        bold = self.position.font()
+        bold.setBold(True)
+        self.position.setFont(bold)
+        metrics = self.position.fontMetrics()
+        widest = "0:00:00.0 / 0:00:00.0 · frame 00000000 of 00000000 · "
+        self.position.setFixedSize(metrics.horizontalAdvance(widest) + 8, metrics.height() + 6)
+        self.segment = QtWidgets.QLabel()
+        self.segment.setTextFormat(QtCore.Qt.TextFormat.RichText)
+        self.segment.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
+        self.segment.setFixedHeight(self.position.height())
+        layout = QtWidgets.QHBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(0)
+        layout.addWidget(self.position)
+        layout.addWidget(self.segment, stretch=1)
+
+    def show_position(self, text: str) -> None:
+        self.position.setText(text)
+
+    def show_segment(self, rich_text: str) -> None:
+        if rich_text != self.segment.text():
+            self.segment.setText(rich_text)
+
+    def text(self) -> str:
+        """Both parts, as shown."""
+        return self.position.text() + self.segment.text()
+
+
 def swatch_icon(rgb: tuple[float, float, float], size: int = 14) -> QtGui.QIcon:
     """A square of one colour, for the label list."""
     pixmap = QtGui.QPixmap(size, size)

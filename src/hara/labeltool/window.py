@@ -16,17 +16,16 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hara.errors import HaraInputError
 from hara.labeltool import JOURNAL_POLICIES, SCENE_VIEWS
-from hara.labeltool.keys import KEYS, help_rows
+from hara.labeltool.keys import KEYS, help_html
 from hara.labeltool.loader import FrameLoader, LoadedFrames
-from hara.labeltool.scene_geometry import frame_index, scene_frame
+from hara.labeltool.scene_geometry import frame_index, header_frame_index, header_frame_period_s, scene_frame
 from hara.labeltool.scene_view import SceneView2D, SceneView3D, make_scene_view, scene_view_kind
 from hara.labeltool.session import LabelSession, PreLabeler
-from hara.labeltool.timeline import DetailStrip, OverviewBar, format_time, swatch_icon
+from hara.labeltool.timeline import DetailStrip, OverviewBar, PositionLine, format_time, swatch_icon
 from hara.recording import Recording
 from hara.recording_file import RecordingHeader
 from hara.viz.colors import SKELETON_COLOR
@@ -146,25 +145,8 @@ class LabelWindow(QtWidgets.QMainWindow):
         side.addWidget(keys)
         top.addLayout(side)
         outer.addLayout(top, stretch=1)
-        # the time and frame change at every step: plain text of a fixed width, which neither lays out rich
-        # text nor makes the layout move the widgets around it; the segment's line changes with the segment
-        self.position_info = QtWidgets.QLabel()
-        self.position_info.setTextFormat(QtCore.Qt.TextFormat.PlainText)
-        bold = self.position_info.font()
-        bold.setBold(True)
-        self.position_info.setFont(bold)
-        widest = "0:00:00.0 / 0:00:00.0 · frame 00000000 of 00000000 · "
-        self.position_info.setFixedSize(self.position_info.fontMetrics().horizontalAdvance(widest) + 8,
-                                        self.position_info.fontMetrics().height() + 6)
-        self.info = QtWidgets.QLabel()
-        self.info.setTextFormat(QtCore.Qt.TextFormat.RichText)
-        self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
-        self.info.setFixedHeight(self.position_info.height())
-        info_line = QtWidgets.QHBoxLayout()
-        info_line.setSpacing(0)
-        info_line.addWidget(self.position_info)
-        info_line.addWidget(self.info, stretch=1)
-        outer.addLayout(info_line)
+        self.info = PositionLine()
+        outer.addWidget(self.info)
         self.overview = OverviewBar(self.seek)
         outer.addWidget(self.overview)
         self.detail = DetailStrip(self.seek, self._pan, self.do_zoom, self._boundary_dragged)
@@ -175,7 +157,7 @@ class LabelWindow(QtWidgets.QMainWindow):
         self.statusBar().addPermanentWidget(self.saved_label)
         self.help_overlay = QtWidgets.QLabel(central)
         self.help_overlay.setTextFormat(QtCore.Qt.TextFormat.RichText)
-        self.help_overlay.setText(_help_html())
+        self.help_overlay.setText(help_html())
         self.help_overlay.setAlignment(QtCore.Qt.AlignmentFlag.AlignTop | QtCore.Qt.AlignmentFlag.AlignLeft)
         self.help_overlay.setStyleSheet("QLabel { background: rgba(255, 255, 255, 238); border: 1px solid #888; "
                                         "padding: 14px; color: #111; }")
@@ -372,18 +354,7 @@ class LabelWindow(QtWidgets.QMainWindow):
         """The frame at the position (from the header's mean frame period until the frames are here)."""
         if self._recording is not None:
             return frame_index(self._recording.times_s, self.position_s)
-        header = self._header
-        if header is None or header.n_frames < 2:
-            return 0
-        index = np.floor((self.position_s - header.first_time_s) / self._frame_period_s + 1e-6)  # a frame's own time
-        return int(np.clip(index, 0, header.n_frames - 1))
-
-    @property
-    def _frame_period_s(self) -> float:
-        header = self._header
-        if header is None or header.n_frames < 2:
-            return 1.0 / 120.0
-        return (header.last_time_s - header.first_time_s) / (header.n_frames - 1)
+        return header_frame_index(self._header, self.position_s)
 
     @property
     def _n_frames(self) -> int:
@@ -405,13 +376,11 @@ class LabelWindow(QtWidgets.QMainWindow):
         sure = "" if confidence != confidence else f" · confidence {confidence:.2f}"
         swatch = QtGui.QColor.fromRgbF(*editor.vocabulary.color(label_id)).name()
         state = "playing" if self.playing else "paused"
-        self.position_info.setText(f"{format_time(t)} / {format_time(self.session.end_s)} · frame {self.frame + 1} "
-                                   f"of {self._n_frames} · ")
-        text = (f"segment {k + 1} of {len(editor)}: <span style='background:{swatch}'>&nbsp;&nbsp;&nbsp;</span> "
-                f"<b>{html.escape(editor.vocabulary.names[label_id])}</b>{sure} · {state} {self.speed:g}x · "
-                f"detail {self.width_s:g} s")
-        if text != self.info.text():  # the same segment: no rich text laid out again
-            self.info.setText(text)
+        self.info.show_position(f"{format_time(t)} / {format_time(self.session.end_s)} · frame {self.frame + 1} of "
+                                f"{self._n_frames} · ")
+        self.info.show_segment(f"segment {k + 1} of {len(editor)}: <span style='background:{swatch}'>&nbsp;&nbsp;"
+                               f"&nbsp;</span> <b>{html.escape(editor.vocabulary.names[label_id])}</b>{sure} · {state} "
+                               f"{self.speed:g}x · detail {self.width_s:g} s")
 
     def labels_changed(self) -> None:
         """Redraw what shows the segments after an edit."""
@@ -497,7 +466,7 @@ class LabelWindow(QtWidgets.QMainWindow):
 
     def do_frame(self, frames: int) -> None:
         if self._recording is None:  # frames still loading: a step of the mean frame period
-            self.seek(self.position_s + frames * self._frame_period_s)
+            self.seek(self.position_s + frames * header_frame_period_s(self._header))
             return
         times = self._recording.times_s
         if times.size:
@@ -645,21 +614,3 @@ class LabelWindow(QtWidgets.QMainWindow):
         self._autosave_timer.stop()
         self._frames_timer.stop()
         event.accept()
-
-
-def _help_html() -> str:
-    """The keys as two columns of tables (playback and navigation; editing and files)."""
-    columns: dict[bool, list[str]] = {False: [], True: []}
-    group = None
-    for heading, keys, what in help_rows():
-        right = heading in ("Edit", "File")
-        if heading != group:
-            group = heading
-            columns[right].append(f"<tr><td colspan=2><br><b>{html.escape(heading)}</b></td></tr>")
-        columns[right].append(f"<tr><td style='padding-right:14px'><code>{html.escape(keys)}</code></td>"
-                              f"<td>{html.escape(what)}</td></tr>")
-    tables = "".join(f"<td valign='top' style='padding-right:40px'><table>{''.join(rows)}</table></td>"
-                     for rows in columns.values())
-    return ("<h3>hara label: keys</h3><p>Drag the boundaries in the detail strip; click or drag the bars to "
-            "seek; the mouse wheel on the detail strip changes its width. Esc closes this help.</p>"
-            f"<table><tr>{tables}</tr></table>")
