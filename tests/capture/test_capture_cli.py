@@ -161,6 +161,18 @@ def test_serve_both_into_record_gives_mocap_and_gaze_at_their_rates(session, tmp
         done = subprocess.run([sys.executable, "-m", "hara", *map(str, args)], capture_output=True, timeout=120)
         assert done.returncode == 0, done.stderr.decode()
     assert (tmp_path / "f.h5").stat().st_size > 0 and (tmp_path / "s.png").stat().st_size > 0
+    # Labeled afterwards, the recorded session goes through view, train and evaluate like any other.
+    end = np.floor(recorded.times_s[-1] * 1000) / 1000
+    (tmp_path / "labels.csv").write_text(f"start_s,end_s,label\n0,4,null\n4,7,reaching\n7,{end:.3f},placing\n")
+    model = tmp_path / "m.hara-model"
+    for args in (("labels", "import", out, tmp_path / "labels.csv"), ("view", out, "--save", tmp_path / "v.rrd"),
+                 ("train", "--model", "hgb", "--param", "max_iter=5", "--data", out, "--no-trim-background",
+                  "--out", model),
+                 ("evaluate", "--model", model, "--data", out, "--no-trim-background", "--json", tmp_path / "e.json")):
+        done = subprocess.run([sys.executable, "-m", "hara", *map(str, args)], capture_output=True, timeout=300)
+        assert done.returncode == 0, (args[0], done.stderr.decode())
+    assert (tmp_path / "v.rrd").stat().st_size > 0
+    assert 0.0 <= json.loads((tmp_path / "e.json").read_text())["recognition"]["hgb"]["macro_f1"] <= 1.0
 
 
 def test_lab_streaming_layer_outlets_of_the_stand_in_record_like_natnet(session, tmp_path):
