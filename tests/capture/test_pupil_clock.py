@@ -76,3 +76,11 @@ def test_a_faster_stand_in_keeps_pupils_clock_at_the_hosts_rate(session: Recordi
     assert np.mean([round(t, 6) in sent for t in session_times]) > 0.99
     host = stamps + true_offset
     assert np.all(host <= np.array(arrivals) + 1e-3) and np.median(np.array(arrivals) - host) < 0.05
+
+
+def test_a_stall_of_the_client_is_no_jump_of_pupils_clock() -> None:
+    client = PupilClient(clock_jump_s=0.5)
+    assert not client._clock_jumped(0.005, 0.9)  # the datums waited in the socket while the thread stalled
+    assert not client._clock_jumped(0.3, 0.0)  # a burst: within clock_jump_s
+    assert client._clock_jumped(-0.001, 0.0)  # Pupil's clock went back
+    assert client._clock_jumped(7000.0, 0.01)  # or was set ahead

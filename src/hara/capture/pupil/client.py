@@ -11,9 +11,9 @@ again for its SUB port: no answer means Pupil Capture went away (the client reco
 answers again), a new port means it restarted (the client subscribes there).
 
 No datum is queued with an offset that may belong to another clock: after a stall the first
-datum waits for a new estimate; when that fails, or when Pupil's timestamps jump against the
-host clock by more than ``clock_jump_s`` between two datums (Pupil Capture restarted within a
-second, or someone set its clock), the datums are held until the offset is measured again and
+datum waits for a new estimate; when that fails, or when Pupil's timestamps go back or run ahead
+of the host clock by more than ``clock_jump_s`` between two datums (someone set Pupil's clock,
+Pupil Remote's ``T``, or Pupil Capture restarted with another time base), the datums are held until the offset is measured again and
 then queued with it (counted in :attr:`PupilClientStats.held`).
 """
 
@@ -128,8 +128,9 @@ class PupilClient:
     retry_interval_s : float
         Time between connection attempts while Pupil Capture does not answer.
     clock_jump_s : float
-        A jump of Pupil's timestamps against the host clock between two datums beyond this
-        (seconds) means Pupil's clock changed: the offset is measured again before gaze is queued.
+        Pupil's timestamps going back between two datums, or ahead of the host clock by more
+        than this (seconds), means Pupil's clock changed: the offset is measured again before
+        gaze is queued.
     gather_s : float
         When gaze arrives, wait this long for more before taking it (0: take each datum as it
         comes). A recorder that polls every 50 ms loses nothing by 20 ms here and wakes a tenth
@@ -421,7 +422,7 @@ class PupilClient:
             if not self._sync():
                 self._resync_wanted = True
             self._emit("resumed", f"Pupil gaze from {self.host}:{self.port} is back")
-        elif previous is not None and abs((datum.timestamp_s - previous[0]) - (now - previous[1])) > self.clock_jump_s:
+        elif previous is not None and self._clock_jumped(datum.timestamp_s - previous[0], now - previous[1]):
             self._resync_wanted = True  # Pupil's clock jumped: measured in this pass of the thread
             self._emit("clock", f"Pupil's timestamps moved {datum.timestamp_s - previous[0]:+.3f} s while the host "
                        f"clock moved {now - previous[1]:.3f} s: measuring its clock again before gaze is queued")
@@ -439,6 +440,12 @@ class PupilClient:
             assert self.offset is not None
             datum = dataclasses.replace(datum, host_time_s=datum.timestamp_s + self.offset.offset_s)
         self._queue_datum(datum)
+
+    def _clock_jumped(self, pupil_step_s: float, host_step_s: float) -> bool:
+        """Whether Pupil's clock went back, or ahead of the host's by more than ``clock_jump_s``, between two
+        datums. Pupil's moving less than the host's is this thread's own stall (the datums waited in the
+        socket), not a new clock."""
+        return pupil_step_s < 0.0 or pupil_step_s - host_step_s > self.clock_jump_s
 
     def _queue_datum(self, datum: GazeDatum) -> None:
         with self._lock:
