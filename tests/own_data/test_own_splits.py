@@ -208,7 +208,7 @@ def test_no_trim_background_keeps_the_ends_and_says_so(takes, capsys, tmp_path):
                              *cache(takes))
     assert code == 0 and json.loads((tmp_path / "e.json").read_text())["split"]["trim_background"] is False
     code, out, err = run_cli(capsys, "evaluate", "--model", model, "--data", takes, "--trim-background",
-                             "--json", tmp_path / "e.json", *cache(takes))
+                             "--json", tmp_path / "e.json", "--force", *cache(takes))
     assert code == 0 and "leading and trailing background trimmed" in out
 
 

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from hara.cli.app import app, write_json
+from hara.cli.app import app, check_output_file, check_report_folder, write_json
 from hara.cli.common import check_inputs, data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
 @click.option("--sampler-map", "sampler_map_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="A YAML file mapping the models' labels to the thesis's samplers (samplers: {approach: "
                    "reaching, ...}); labels without a sampler get the training data's motion.")
-@click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
+@click.option("--force", is_flag=True, help="Overwrite the prediction, report and --json files that exist.")
 @json_option
 def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
                split: str | None, train_fraction: float | None, validation: tuple[str, ...], rate_hz: float,
@@ -60,6 +60,8 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
     from hara.evaluation.report import data_section
     from hara.models import create, load_model
 
+    check_output_file(json_out, force=force)
+    check_report_folder(report_dir, "anticipation.md", force=force)
     models = [load_model(path) for path in model_files]
     sampler_map = SamplerMap.read(sampler_map_path) if sampler_map_path is not None else None
     for model in models:  # a map naming labels a model lacks fails before the work
@@ -98,8 +100,8 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
     if predictions_dir is not None:
         _write_predictions(predictions_dir, rows[0], result, force=force)
     if json_out is not None:
-        write_json(json_out, {"models": [str(p) for p in model_files], "split": result.how, "inputs": inputs,
-                              "anticipation": results_json(rows)})
+        write_json(json_out, force=force, payload={"models": [str(p) for p in model_files], "split": result.how,
+                                                   "inputs": inputs, "anticipation": results_json(rows)})
 
 
 def _write_predictions(folder: Path, row: AnticipationEvaluation, split: DatasetSplit, *, force: bool) -> None:

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
 
 from hara import __version__
+from hara.errors import HaraInputError
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -20,10 +22,64 @@ def app(debug: bool) -> None:
     """
 
 
-def write_json(path: str | Path | None, payload: object) -> None:
-    """Print ``payload`` as JSON, or write it to ``path``."""
+def check_output_file(path: str | Path | None, *, force: bool, option: str = "--json") -> None:
+    """Refuse an output file that exists (without ``force``), is a folder, or lies in no folder.
+
+    Called before a command's work, so that a long run never ends in a refusal.
+
+    Raises
+    ------
+    HaraInputError
+    """
+    if path is None or str(path) == "-":
+        return
+    target = Path(str(path))
+    if target.is_dir():
+        raise HaraInputError(f"{target}: is a folder; {option} needs a file name.")
+    if target.exists() and not force:
+        raise HaraInputError(f"{target}: already exists; pass --force to overwrite it.")
+    if not target.parent.is_dir():
+        raise HaraInputError(f"{target}: the folder {target.parent} does not exist.")
+
+
+def check_report_folder(folder: Path | None, main_file: str, *, force: bool, option: str = "--report") -> None:
+    """Refuse a report folder that is a file, lies in no folder, or holds ``main_file`` already (without ``force``).
+
+    Raises
+    ------
+    HaraInputError
+    """
+    if folder is None:
+        return
+    if folder.exists() and not folder.is_dir():
+        raise HaraInputError(f"{folder}: is a file; {option} needs a folder.")
+    if (folder / main_file).exists() and not force:
+        raise HaraInputError(f"{folder}: already holds {main_file}; pass --force to overwrite the report.")
+    if not folder.exists() and not folder.parent.is_dir():
+        raise HaraInputError(f"{folder}: the folder {folder.parent} does not exist.")
+
+
+def write_json(path: str | Path | None, payload: object, *, force: bool = False) -> None:
+    """Print ``payload`` as JSON, or write it to ``path`` atomically (a temporary file, then a rename).
+
+    Raises
+    ------
+    HaraInputError
+        As :func:`check_output_file`.
+    """
     text = json.dumps(payload, indent=2, sort_keys=False)
     if path is None or str(path) == "-":  # click gives Path("-") for --json -
         click.echo(text)
-    else:
-        Path(str(path)).write_text(text + "\n", encoding="utf-8")
+        return
+    check_output_file(path, force=force)
+    write_text_atomically(Path(str(path)), text + "\n")
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from hara.cli.app import app, write_json
+from hara.cli.app import app, check_output_file, write_json
 from hara.cli.common import json_option
 from hara.errors import HaraInputError
 
@@ -36,8 +36,9 @@ def parse_assignments(pairs: list[str]) -> dict[str, str]:
 @click.option("--set", "assignments", multiple=True, metavar="KEY=VALUE",
               help="Set a metadata entry (e.g. --set actor=S1 take=3: the pairs after --set count too).")
 @click.option("--unset", "removals", multiple=True, metavar="KEY", help="Remove a metadata entry; repeatable.")
+@click.option("--force", is_flag=True, help="Overwrite --json's file if it exists.")
 @json_option
-def meta(items: tuple[str, ...], assignments: tuple[str, ...], removals: tuple[str, ...],
+def meta(items: tuple[str, ...], assignments: tuple[str, ...], removals: tuple[str, ...], force: bool,
          json_out: Path | None) -> None:
     """Show the free metadata of SESSION files, or set and remove entries (--set, --unset).
 
@@ -46,6 +47,7 @@ def meta(items: tuple[str, ...], assignments: tuple[str, ...], removals: tuple[s
     """
     from hara.recording_file import read_recording_metadata, write_metadata
 
+    check_output_file(json_out, force=force)
     sessions = [Path(item) for item in items if Path(item).exists() or not _ASSIGNMENT.match(item)]
     extra = [item for item in items if not Path(item).exists() and _ASSIGNMENT.match(item)]
     if extra and not assignments:
@@ -69,4 +71,4 @@ def meta(items: tuple[str, ...], assignments: tuple[str, ...], removals: tuple[s
         shown = ", ".join(f"{key}={value}" for key, value in sorted(metadata.items())) or "(no metadata)"
         click.echo(f"{path}: {shown}")
     if json_out is not None:
-        write_json(json_out, {"metadata": result})
+        write_json(json_out, force=force, payload={"metadata": result})

@@ -10,7 +10,7 @@ from typing import Any
 
 import click
 
-from hara.cli.app import app, write_json
+from hara.cli.app import app, check_output_file, check_report_folder, write_json
 from hara.cli.common import check_inputs, data_options, json_option, load_split, progress_bar
 from hara.errors import HaraInputError
 
@@ -60,10 +60,8 @@ def train(model_name: str, data: tuple[Path, ...], train: tuple[str, ...], test:
     """
     from hara.models import create
 
-    if out.exists() and not force:
-        raise HaraInputError(f"{out}: already exists; pass --force to overwrite it.")
-    if not out.parent.is_dir():
-        raise HaraInputError(f"{out}: the folder {out.parent} does not exist.")
+    check_output_file(out, force=force, option="--out")
+    check_output_file(json_out, force=force)
     model = create(model_name, **_parse_params(params))
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                         cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
@@ -79,7 +77,7 @@ def train(model_name: str, data: tuple[Path, ...], train: tuple[str, ...], test:
     click.echo(f"trained {model_name} on {len(result.train)} samples of {len(result.train.sessions)} sessions "
                f"in {fit_s:.1f} s; wrote {out}")
     if json_out is not None:
-        write_json(json_out, {"model": model_name, "file": str(out), "params": model.get_params(),
+        write_json(json_out, force=force, payload={"model": model_name, "file": str(out), "params": model.get_params(),
                               "n_train": len(result.train), "fit_s": fit_s, "split": result.how, "inputs": inputs})
 
 
@@ -97,7 +95,7 @@ def train(model_name: str, data: tuple[Path, ...], train: tuple[str, ...], test:
                    "evaluated, else a folder with one file per session.")
 @click.option("--smoothing/--no-smoothing", default=True, show_default=True,
               help="Also report the labels after HMM smoothing of the scores.")
-@click.option("--force", is_flag=True, help="Overwrite prediction files that exist.")
+@click.option("--force", is_flag=True, help="Overwrite the prediction, report and --json files that exist.")
 @json_option
 def evaluate(model_file: Path, data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
              split: str | None, train_fraction: float | None, validation: tuple[str, ...], rate_hz: float,
@@ -113,6 +111,8 @@ def evaluate(model_file: Path, data: tuple[Path, ...], train: tuple[str, ...], t
     from hara.models import load_model
     from hara.recognition import smoother_for
 
+    check_output_file(json_out, force=force)
+    check_report_folder(report_dir, "report.md", force=force)
     model = load_model(model_file)
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                         cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
@@ -131,8 +131,8 @@ def evaluate(model_file: Path, data: tuple[Path, ...], train: tuple[str, ...], t
     if predictions_out is not None:
         _write_predictions(predictions_out, evaluation, result.validation, force=force)
     if json_out is not None:
-        write_json(json_out, {"model_file": str(model_file), "split": result.how, "inputs": inputs,
-                              "recognition": {model.name: evaluation.to_dict()}})
+        write_json(json_out, force=force, payload={"model_file": str(model_file), "split": result.how,
+                                                   "inputs": inputs, "recognition": {model.name: evaluation.to_dict()}})
 
 
 def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: bool) -> None:
@@ -179,12 +179,13 @@ def _write_predictions(path: Path, evaluation: Any, validation: Any, *, force: b
 @click.option("--seed", type=int, default=0, show_default=True, help="Seeds --max-samples.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write gridsearch.md and the heat map gridsearch.png to this folder.")
+@click.option("--force", is_flag=True, help="Overwrite --json's file and the grid's files in --out if they exist.")
 @json_option
 def gridsearch(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...], split: str | None,
                train_fraction: float | None, validation: tuple[str, ...], rate_hz: float, cache_dir: Path | None,
                no_cache: bool, trim_background: bool | None, model_name: str, c_exp: tuple[int, int],
                gamma_exp: tuple[int, int], folds: int, method: str, n_jobs: int, scheduler: str | None,
-               max_samples: int | None, seed: int, out_dir: Path | None, json_out: Path | None) -> None:
+               max_samples: int | None, seed: int, out_dir: Path | None, force: bool, json_out: Path | None) -> None:
     """Grid-search C and gamma of the SVM on the training split (thesis Figure 6.1): macro F1 of a
     FOLDS-fold cross-validation per pair, as a table and a heat map."""
     import numpy as np
@@ -195,6 +196,8 @@ def gridsearch(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, 
     for name, (first, last) in (("--c-exp", c_exp), ("--gamma-exp", gamma_exp)):
         if last < first:
             raise HaraInputError(f"{name} takes FIRST LAST with FIRST <= LAST. Got {first} {last} instead.")
+    check_output_file(json_out, force=force)
+    check_report_folder(out_dir, "gridsearch.md", force=force, option="--out")
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                         cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
                         trim_background=trim_background)
@@ -219,7 +222,8 @@ def gridsearch(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, 
                                                f"\n\n{grid.table()}\n\n![grid](gridsearch.png)\n", encoding="utf-8")
         click.echo(f"wrote {out_dir / 'gridsearch.png'} and {out_dir / 'gridsearch.md'}")
     if json_out is not None:
-        write_json(json_out, {"gridsearch": grid.to_dict(), "split": result.how, "inputs": inputs})
+        write_json(json_out, force=force, payload={"gridsearch": grid.to_dict(), "split": result.how,
+                                                   "inputs": inputs})
 
 
 # --------------------------------------------------------------------------------------
@@ -238,12 +242,13 @@ def gridsearch(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, 
 @click.option("--jobs", "n_jobs", type=click.IntRange(min=1), default=2, show_default=True, help="Parallel fits.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write learning_curve.md and learning_curve.png to this folder.")
+@click.option("--force", is_flag=True, help="Overwrite --json's file and the curve's files in --out if they exist.")
 @json_option
 def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test: tuple[str, ...],
                            split: str | None, train_fraction: float | None, validation: tuple[str, ...],
                            rate_hz: float, cache_dir: Path | None, no_cache: bool, trim_background: bool | None,
                            model_name: str, params: tuple[str, ...], fractions: str, repeats: str | None, seed: int,
-                           n_jobs: int, out_dir: Path | None, json_out: Path | None) -> None:
+                           n_jobs: int, out_dir: Path | None, force: bool, json_out: Path | None) -> None:
     """Learning curve (thesis Figure 6.2): validation macro F1 of models trained on random subsets
     of the training split, mean and standard deviation per subset size."""
     from hara.evaluation.learning import learning_curve
@@ -256,6 +261,8 @@ def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test:
         except ValueError:
             raise HaraInputError(f"Expected comma-separated numbers. Got {text!r} instead.") from None
 
+    check_output_file(json_out, force=force)
+    check_report_folder(out_dir, "learning_curve.md", force=force, option="--out")
     result = load_split(data, split=split, train_fraction=train_fraction, validation=validation, rate_hz=rate_hz,
                         cache_dir=cache_dir, no_cache=no_cache, train=train, test=test,
                         trim_background=trim_background)
@@ -274,7 +281,8 @@ def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test:
             "![curve](learning_curve.png)\n", encoding="utf-8")
         click.echo(f"wrote {out_dir / 'learning_curve.png'}")
     if json_out is not None:
-        write_json(json_out, {"learning_curve": curve.to_dict(), "split": result.how, "inputs": inputs})
+        write_json(json_out, force=force, payload={"learning_curve": curve.to_dict(), "split": result.how,
+                                                   "inputs": inputs})
 
 
 # --------------------------------------------------------------------------------------
@@ -292,14 +300,20 @@ def learning_curve_command(data: tuple[Path, ...], train: tuple[str, ...], test:
 @click.option("--models", default=None, help="Comma-separated models [default: svm,svm_nogaze,hgb].")
 @click.option("--anticipation/--no-anticipation", default=True, show_default=True,
               help="Also anticipate 1 s ahead with the trained models (hara anticipate's rows).")
+@click.option("--force", is_flag=True, help="Overwrite --json's file; write into an --out folder that is not an earlier demo's.")
 @json_option
 def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None, models: str | None,
-         anticipation: bool, json_out: Path | None) -> None:
+         anticipation: bool, force: bool, json_out: Path | None) -> None:
     """Simulate labeled sessions, train and evaluate svm, svm_nogaze and hgb (gradient-boosted trees),
     anticipate 1 s ahead with them, print the results tables and write OUT/results.json, OUT/report.md
     and OUT/anticipation.md with figures."""
     from hara.evaluation.demo import DEFAULT_MODELS, run_demo
 
+    check_output_file(json_out, force=force)
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not force and not (
+            (out_dir / "results.json").exists() or (out_dir / "seed_1" / ".hara-simulated").exists()):
+        raise HaraInputError(f"{out_dir}: holds files of its own, and the demo would simulate into it; choose "
+                             "another --out or pass --force.")
     chosen = tuple(m.strip() for m in models.split(",") if m.strip()) if models else DEFAULT_MODELS
     kwargs: dict[str, Any] = {"anticipation": anticipation}
     if minutes is not None:
@@ -333,7 +347,7 @@ def demo(out_dir: Path, seeds: int, minutes: float | None, sessions: int | None,
     click.echo(f"\nwrote {out_dir / 'results.json'} and {out_dir / 'report.md'} ({outcome.elapsed_s:.0f} s)")
     _demo_live_replay(outcome, out_dir / "seed_1")
     if json_out is not None:
-        write_json(json_out, outcome.results)
+        write_json(json_out, force=force, payload=outcome.results)
 
 
 def _demo_live_replay(outcome: Any, sessions: Path) -> None:
