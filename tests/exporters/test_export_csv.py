@@ -56,3 +56,14 @@ def test_csv_folder_refuses_to_overwrite_without_force(tmp_path, recording, caps
     assert (tmp_path / "csv" / "poses.csv").is_file()
     assert main(["export", str(tmp_path / "missing.h5"), "--to", "csv", "--out", str(tmp_path / "x")]) == 2
     assert "missing.h5: no such file" in capsys.readouterr().err
+
+
+def test_the_csv_folder_gets_the_usual_permissions(tmp_path, recording):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        out = write_csv_folder(recording, tmp_path / "tables")
+    finally:
+        os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o755

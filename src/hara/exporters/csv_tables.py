@@ -56,6 +56,9 @@ def write_csv_folder(
     if not out.parent.is_dir():
         raise HaraInputError(f"{out}: the folder {out.parent} does not exist.")
     scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    scratch.chmod(0o777 & ~umask)  # mkdtemp makes it 700; the export gets a folder's usual mode
     try:
         header = "time_s,body,kind,x,y,z,qx,qy,qz,qw,valid"
         rows = _pose_rows(recording.times_s, recording.scene.object_names, "object", recording.object_poses)
