@@ -30,6 +30,7 @@ from hara import __version__
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary
 from hara.recording import Recording
+from hara.recording_checks import other_hara_file
 
 FORMAT_NAME = "hara-predictions"
 FORMAT_VERSION = 1
@@ -494,6 +495,9 @@ def read_predictions(path: str | Path) -> Predictions:
         raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({exc}).") from exc
     with root:
         if _text(root.attrs.get("format", "")) != FORMAT_NAME:
+            other = other_hara_file(path, root.attrs.get("format"), FORMAT_NAME)
+            if other is not None:
+                raise HaraInputError(other)
             raise HaraInputError(
                 f"{path}: an HDF5 file, but not a hara predictions file (its 'format' attribute is not {FORMAT_NAME!r})."
             )

@@ -36,6 +36,22 @@ from hara.errors import HaraInputError
 from hara.json_text import parse_json
 
 FORMAT_NAME = "hara-recording"
+#: hara's other files, by their ``format`` attribute: what each is and which command reads it.
+OTHER_FILES: dict[str, str] = {
+    "hara-predictions": "a hara predictions file (hara view SESSION --predictions FILE or hara snapshot "
+                        "--predictions FILE show it with its session)",
+    "hara-features": "a hara features file (hara features writes it; the models read sessions, not this file)",
+    "hara-model": "a hara model file (hara evaluate --model, hara predict --model and hara live --model read it)",
+    FORMAT_NAME: "a hara session recording (hara info, view, features, train, predict and label read it)",
+}
+
+
+def other_hara_file(path: Path, name: object, expected: str) -> str | None:
+    """The one-line refusal of a hara file of another kind than ``expected`` (None for a file of no known kind)."""
+    text = name.decode(errors="replace") if isinstance(name, bytes) else name
+    if isinstance(text, str) and text != expected and text in OTHER_FILES:
+        return f"{path}: is {OTHER_FILES[text]}, not {OTHER_FILES.get(expected, expected)}."
+    return None
 FORMAT_VERSION = 1
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
@@ -352,6 +368,8 @@ def open_file(path: Path, *, mode: str = "r") -> h5py.File:
     with path.open("rb") as handle:
         signature = handle.read(8)
     if signature != HDF5_SIGNATURE:
+        if signature[:4] == b"PK\x03\x04" and path.suffix in (".hara-model", ".hara"):
+            raise HaraInputError(f"{path}: is {OTHER_FILES['hara-model']}, not a session recording.")
         raise HaraInputError(f"{path}: not an HDF5 file (a hara recording is HDF5).")
     try:
         return h5py.File(path, mode)
@@ -431,6 +449,9 @@ def check_layout(root: h5py.File, path: Path) -> int:
     if isinstance(name, bytes):
         name = name.decode(errors="replace")
     if not isinstance(name, str) or name != FORMAT_NAME:
+        other = other_hara_file(path, name, FORMAT_NAME)
+        if other is not None:
+            raise HaraInputError(other)
         raise HaraInputError(f"{path}: an HDF5 file, but not a hara recording (its 'format' attribute is missing).")
     version = integer_attribute(root, "format_version", path)
     if version != FORMAT_VERSION:

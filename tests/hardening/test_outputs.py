@@ -67,3 +67,32 @@ def test_write_json_replaces_atomically_with_force_and_leaves_no_temporary_file(
     write_json(path, {"a": 3}, force=True)
     assert json.loads(path.read_text()) == {"a": 3}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+@pytest.mark.parametrize(("form", "said"), [("hara-predictions", "is a hara predictions file (hara view SESSION "
+                                                                 "--predictions FILE"),
+                                            ("hara-features", "is a hara features file")])
+def test_hara_s_other_files_given_as_a_session_say_what_they_are(capsys, tmp_path, form, said):
+    import h5py
+
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as root:
+        root.attrs["format"] = form
+    assert said in refused(capsys, "info", path)
+
+
+def test_a_model_file_given_as_a_session_and_a_session_given_as_predictions_say_what_they_are(capsys, tmp_path):
+    import zipfile
+
+    from hara.predictions import read_predictions
+    from hara.recording_file import write_recording
+    from hara_testing import make_recording
+
+    model = tmp_path / "m.hara-model"
+    with zipfile.ZipFile(model, "w") as archive:
+        archive.writestr("config.json", "{}")
+    assert "is a hara model file (hara evaluate --model" in refused(capsys, "info", model)
+    session = tmp_path / "s.h5"
+    write_recording(session, make_recording(20))
+    with pytest.raises(HaraInputError, match="is a hara session recording .*, not a hara predictions file"):
+        read_predictions(session)

@@ -69,7 +69,7 @@ def test_view_errors_are_one_line_with_status_2(capsys, files):
     status, _, err = run(capsys, "view", folder / "nope.h5", "--save", folder / "x.rrd")
     assert status == 2 and err.startswith("hara: error: ") and "nope.h5: no such file" in err
     status, _, err = run(capsys, "view", session, "--predictions", session, "--save", folder / "y.rrd")
-    assert status == 2 and "s.h5: an HDF5 file, but not a hara predictions file" in err
+    assert status == 2 and "s.h5: is a hara session recording" in err and "not a hara predictions file" in err
     assert len(err.strip().splitlines()) == 1
     status, _, err = run(capsys, "view", session, "--save", folder / "y.txt")
     assert status == 2 and "must end in .rrd" in err

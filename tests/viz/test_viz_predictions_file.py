@@ -106,7 +106,7 @@ def test_reader_names_the_file_and_the_problem(tmp_path, predictions):
     other = tmp_path / "other.h5"
     with h5py.File(other, "w") as root:
         root.attrs["format"] = "hara-recording"
-    with pytest.raises(HaraInputError, match=r"other\.h5: an HDF5 file, but not a hara predictions file"):
+    with pytest.raises(HaraInputError, match=r"other\.h5: is a hara session recording .*, not a hara predictions file"):
         read_predictions(other)
     path = tmp_path / "p.h5"
     write_predictions(path, predictions)

@@ -45,6 +45,7 @@ from hara.features.frames import check_rate, uniform_sample_count, uniform_sampl
 from hara.features.schema import FEATURE_VERSION, svm_schema
 from hara.features.svm import SvmFeatures, svm_features
 from hara.labels import LabelVocabulary
+from hara.recording_checks import other_hara_file
 from hara.recording_file import read_recording
 from hara.resources import check_memory
 
@@ -315,7 +316,8 @@ def read_feature_file(path: str | Path) -> list[SessionFeatures]:
         raise HaraInputError(f"{path}: not an HDF5 feature file ({exc}).") from exc
     with root:
         if root.attrs.get("format") != FILE_FORMAT:
-            raise HaraInputError(f"{path}: an HDF5 file, but not a hara feature file.")
+            other = other_hara_file(path, root.attrs.get("format"), FILE_FORMAT)
+            raise HaraInputError(other or f"{path}: an HDF5 file, but not a hara feature file.")
         if int(root.attrs.get("format_version", -1)) != FILE_FORMAT_VERSION:
             raise HaraInputError(f"{path}: feature file format version {root.attrs.get('format_version')} "
                                  f"is not supported; this hara reads version {FILE_FORMAT_VERSION}.")
