@@ -63,6 +63,10 @@ def test_exported_bags_import_back_to_the_same_poses(tmp_path, recording, kind):
     assert "object box" in result.report.untracked
     assert any("tf world -> scrubber" in d for d in result.report.dropped)
     assert result.report.assumption("frame rate").value == "120 Hz"
+    # The cup's 5 untracked frames are a gap the default resampling (2.5 frames) leaves: said, with the setting.
+    gaps = [n for n in result.report.notes if "left untracked" in n]
+    assert len(gaps) == 1 and gaps[0].startswith("1 gap over 21 ms left untracked (median 50 ms")
+    assert "cup 1" in gaps[0] and "max_gap_s: in the bag map 0.05 would bridge 90 % of them" in gaps[0]
 
 
 def _custom_bag(tmp_path, *, ros1=False):
@@ -132,3 +136,16 @@ def test_bag_map_problems_name_the_line(tmp_path, recording):
     (tmp_path / "map.yaml").write_text("topics:\n  /lab/tracker: box\n")
     with pytest.raises(HaraInputError, match=r"junk.mcap: not a readable ROS bag"):
         import_rosbag(tmp_path / "junk.mcap", load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+
+
+def test_the_gap_note_suggests_a_setting_only_for_short_gaps():
+    from hara.importers.report import gap_note
+
+    steady = np.arange(0, 10, 0.01)
+    assert gap_note([("a", steady)], 0.025, option="max_gap_s:") is None
+    dropped = np.delete(steady, np.r_[100:110, 300:305, 500:502])  # gaps of 0.11, 0.06 and 0.03 s
+    note = gap_note([("a", dropped), ("b", steady)], 0.025, option="max_gap_s:")
+    assert note is not None and note.startswith("3 gaps over 25 ms left untracked") and "a 3" in note
+    assert note.endswith("max_gap_s: 0.11 would bridge 90 % of them")
+    lost = np.concatenate([steady[:100], steady[400:]])  # one 3 s loss
+    assert "real losses of tracking" in gap_note([("a", lost)], 0.025, option="max_gap_s:")

@@ -8,7 +8,11 @@ on and the option that overrides it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
 
 from hara.recording import Recording
 
@@ -115,3 +119,43 @@ class ImportResult:
 
     recording: Recording
     report: ImportReport
+
+
+#: A gap longer than this is a real loss of tracking, better left untracked than bridged (seconds).
+BRIDGE_AT_MOST_S = 0.5
+
+
+def gap_note(tracks: Sequence[tuple[str, npt.ArrayLike]], max_gap_s: float, *, option: str) -> str | None:
+    """One line on the gaps between a body's samples that resampling leaves untracked, and the setting to bridge them.
+
+    Parameters
+    ----------
+    tracks : sequence of (str, array_like)
+        Per body its name and its sample times (seconds).
+    max_gap_s : float
+        The longest gap the resampling interpolates across.
+    option : str
+        Where the setting goes (``"max_gap_s: in the bag map"``).
+
+    Returns
+    -------
+    str or None
+        None when no gap is left.
+    """
+    lengths, counts = [], {}
+    for name, times in tracks:
+        steps = np.diff(np.sort(np.asarray(times, dtype=np.float64)))
+        left = steps[steps > max_gap_s]
+        if left.size:
+            lengths.append(left)
+            counts[name] = int(left.size)
+    if not lengths:
+        return None
+    gaps = np.concatenate(lengths)
+    worst = ", ".join(f"{name} {count}" for name, count in sorted(counts.items(), key=lambda kv: -kv[1])[:3])
+    text = (f"{gaps.size} gap{'' if gaps.size == 1 else 's'} over {1000 * max_gap_s:.0f} ms left untracked (median {1000 * np.median(gaps):.0f} ms, "
+            f"longest {gaps.max():.2f} s; {worst})")
+    bridge = float(np.ceil(np.quantile(gaps, 0.9) * 100.0) / 100.0)
+    if bridge <= BRIDGE_AT_MOST_S:
+        return f"{text}: {option} {bridge:g} would bridge 90 % of them"
+    return f"{text}: most last over {BRIDGE_AT_MOST_S:g} s, real losses of tracking better left untracked"

@@ -46,7 +46,7 @@ from hara.importers.bodies import (
     map_bodies,
     normalize_quaternions,
 )
-from hara.importers.report import Assumption, ImportReport, ImportResult
+from hara.importers.report import Assumption, ImportReport, ImportResult, gap_note
 from hara.recording import Recording
 from hara.scene import Scene
 from hara.timing import poses_at_times
@@ -409,6 +409,10 @@ def import_rosbag(
             continue
         keep = np.concatenate([np.diff(times) > 0, [True]])  # a repeated stamp keeps the last message
         poses[:, slot] = poses_at_times(times[keep], values[keep][:, None], frame_times, max_gap_s=max_gap)[:, 0]
+    gaps = gap_note([(t.body.name, relative[id(t)]) for t in tracks if not t.static], max_gap,
+                    option="max_gap_s: in the bag map")
+    if gaps is not None:
+        notes.append(gaps)
     bodies = tuple(t.body for t in tracks)
     pose_tracks = PoseTracks(frame_times, bodies, poses)
     mapping = BodyMapping({t.body.name: t.target for t in tracks}, {t.body.name: t.line for t in tracks},
