@@ -149,3 +149,73 @@ def test_the_gap_note_suggests_a_setting_only_for_short_gaps():
     assert note.endswith("max_gap_s: 0.11 would bridge 90 % of them")
     lost = np.concatenate([steady[:100], steady[400:]])  # one 3 s loss
     assert "real losses of tracking" in gap_note([("a", lost)], 0.025, option="max_gap_s:")
+
+
+def _bridge_bag(tmp_path):
+    """A NatNet-bridge-style bag: each message an array of rigid bodies with names, ids and a tracking flag."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg("string name\nint32 id\nbool tracking_valid\ngeometry_msgs/Pose pose\n",
+                                      "lab_msgs/msg/RigidBody"))
+    store.register(get_types_from_msg("std_msgs/Header header\nlab_msgs/RigidBody[] bodies\n",
+                                      "lab_msgs/msg/RigidBodyArray"))
+    Body, Array = store.types["lab_msgs/msg/RigidBody"], store.types["lab_msgs/msg/RigidBodyArray"]
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    Pose, Point, Quaternion = (store.types[f"geometry_msgs/msg/{n}"] for n in ("Pose", "Point", "Quaternion"))
+    times_ns = 1_700_000_000 * 10**9 + np.arange(40) * 10_000_000
+    path = tmp_path / "bridge"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection("/natnet/rigid_bodies", "lab_msgs/msg/RigidBodyArray", typestore=store)
+        for i, t_ns in enumerate(times_ns.tolist()):
+            bodies = [Body(name=name, id=k + 1, tracking_valid=not (name == "HandRight" and 10 <= i < 14),
+                           pose=Pose(position=Point(x=0.01 * i + k, y=0.5, z=1.0),
+                                     orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
+                      for k, name in enumerate(("Cup", "HandRight", "Bowl"))]
+            if i % 7 == 3:
+                bodies = bodies[::-1]  # the bridge does not keep the order: names, not places, say which is which
+            header = Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id="world")
+            writer.write(connection, t_ns, store.serialize_cdr(Array(header=header, bodies=bodies),
+                                                              Array.__msgtype__))
+    return next(path.glob("*.mcap"))
+
+
+def test_a_bridge_bag_feeds_many_bodies_from_one_array_topic_by_name_with_the_tracking_flag(tmp_path, recording):
+    bag = _bridge_bag(tmp_path)
+    (tmp_path / "map.yaml").write_text(
+        "topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    valid: tracking_valid\n"
+        "    bodies:\n      HandRight: {joint: RHand}\n      Cup: cup\n      '#2': bowl\n")
+    result = import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+    rec, scene = result.recording, recording.scene
+    assert len(rec) == 40
+    cup = rec.object_poses[:, scene.index("cup")]
+    np.testing.assert_allclose(cup[:, 0], 0.01 * np.arange(40), atol=1e-6)  # by name, whatever the order
+    hand = rec.joint_poses[:, scene.skeleton.joints.index("RHand")]
+    np.testing.assert_allclose(hand[np.r_[0:10, 15:40], 0], 0.01 * np.r_[0:10, 15:40] + 1.0, atol=1e-6)
+    # The four frames the flag calls untracked: bridged only where the resampling allows (2.5 frames): not here.
+    assert np.isnan(hand[11:13]).all()
+    assert any("4 array elements said they were not tracked" in n for n in result.report.notes)
+    # By index: the third element, which is Bowl except where the bridge reversed the order.
+    bowl = rec.object_poses[:, scene.index("bowl")]
+    reversed_rows = [i for i in range(40) if i % 7 == 3]
+    assert np.allclose(bowl[[i for i in range(40) if i not in reversed_rows], 0],
+                       [0.01 * i + 2 for i in range(40) if i not in reversed_rows], atol=1e-6)
+
+
+def test_array_topic_problems_name_the_line(tmp_path, recording):
+    bag = _bridge_bag(tmp_path)
+    cases = [
+        ("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n", r"line 2: an array topic needs 'bodies'"),
+        ("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    bodies: {'#x': cup}\n",
+         r"line 4: '#x': an index is '#' and a number"),
+        ("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    bodies:\n      Kettle: cup\n",
+         r"line 5: no element 'Kettle' \(name\) in 'bodies'"),
+        ("topics:\n  /natnet/rigid_bodies:\n    array: items\n    bodies: {Cup: cup}\n",
+         r"line 2: 'items' is not a field of lab_msgs/msg/RigidBodyArray"),
+        ("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    match: label\n    bodies: {Cup: cup}\n",
+         r"line 2: the elements of 'bodies' in lab_msgs/msg/RigidBodyArray have no field 'label'"),
+        ("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    colour: red\n    bodies: {Cup: cup}\n",
+         r"line 2: unknown key 'colour' for an array topic"),
+    ]
+    for text, message in cases:
+        (tmp_path / "map.yaml").write_text(text)
+        with pytest.raises(HaraInputError, match=message):
+            import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)

@@ -16,8 +16,15 @@ joints::
         position: body.p        # a field with x, y, z, or a list of three number fields
         orientation: body.q     # a field with x, y, z, w, or a list of four
         stamp: stamp            # optional: a Time field or float seconds
+      /natnet/rigid_bodies:                      # an array of rigid bodies per message (NatNet bridges)
+        array: bodies           # the field holding the array
+        match: name             # the element field the names below are matched on (default: name)
+        bodies: {HandRight: {joint: RHand}, Cup: cup, "#2": bowl}   # by that field's value, or "#N": by index
+        position: pose.position # per element (default: pose.position, or position)
+        orientation: pose.orientation
+        valid: tracking_valid   # optional: an element field; false = untracked (that sample is left out)
 
-Every track is resampled onto one frame grid (linear positions, slerp rotations, no
+One topic feeds as many bodies as its ``bodies`` (or tf ``frames``) name. Every track is resampled onto one frame grid (linear positions, slerp rotations, no
 interpolation across gaps longer than ``max_gap_s``); a ``/tf_static`` frame holds its pose
 for the whole session.
 """
@@ -63,6 +70,7 @@ KNOWN_TYPES: Mapping[str, tuple[str, str, str | None]] = {
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 _MAP_KEYS = ("world_frame", "time", "rate_hz", "units", "up", "max_gap_s", "topics")
 _TOPIC_KEYS = ("object", "joint", "position", "orientation", "stamp", "frames", "static")
+_ARRAY_KEYS = ("array", "bodies", "match", "position", "orientation", "stamp", "valid", "static")
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,9 @@ class TopicSpec:
     static: bool = False
     line: int = 0
     frame_lines: Mapping[str, int] = field(default_factory=dict)
+    array: str | None = None
+    match: str = "name"
+    valid: str | None = None
 
 
 @dataclass(frozen=True)
@@ -150,6 +161,9 @@ def load_bag_map(path: str | Path) -> BagMap:
         line = line_of(data["topics"], topic) or 0
         where = f"{path}, line {line}"
         static = str(topic).rstrip("/").endswith("tf_static")
+        if isinstance(value, Mapping) and "array" in value:
+            topics.append(_array_spec(path, str(topic), value, line, static))
+            continue
         if isinstance(value, Mapping) and "frames" in value:
             frames = value["frames"]
             if not isinstance(frames, Mapping) or not frames:
@@ -193,6 +207,36 @@ def load_bag_map(path: str | Path) -> BagMap:
     return BagMap(tuple(topics), str(data.get("world_frame", "world")).lstrip("/"), time,
                   float(rate) if rate is not None else None, units, up, float(gap) if gap is not None else None,
                   str(path))
+
+
+def _array_spec(path: Path, topic: str, value: Mapping[str, Any], line: int, static: bool) -> TopicSpec:
+    """A topic whose messages carry an array of bodies, the bodies picked by a field's value or "#index"."""
+    where = f"{path}, line {line}"
+    unknown = [k for k in value if k not in _ARRAY_KEYS]
+    if unknown:
+        raise HaraInputError(f"{where}: unknown key {unknown[0]!r} for an array topic; allowed keys are "
+                             f"{', '.join(_ARRAY_KEYS)}.")
+    bodies = value.get("bodies")
+    if not isinstance(value["array"], str) or not value["array"].strip():
+        raise HaraInputError(f"{where}: 'array' names the field that holds the bodies (e.g. bodies).")
+    if not isinstance(bodies, Mapping) or not bodies:
+        raise HaraInputError(f"{where}: an array topic needs 'bodies' (an element's {value.get('match', 'name')} "
+                             "or \"#index\" -> scene object or joint).")
+    parsed, lines = {}, {}
+    for selector, target in bodies.items():
+        body_line = line_of(bodies, selector) or line
+        key = str(selector)
+        if key.startswith("#") and not key[1:].isdigit():
+            raise HaraInputError(f"{path}, line {body_line}: {key!r}: an index is '#' and a number (#0 is the first).")
+        parsed[key] = _target(target, f"{path}, line {body_line}")
+        lines[key] = body_line
+    for key in ("match", "valid", "stamp"):
+        if value.get(key) is not None and (not isinstance(value[key], str) or not value[key].strip()):
+            raise HaraInputError(f"{where}: '{key}' must be a field name. Got {value[key]!r} instead.")
+    return TopicSpec(topic, None, parsed, position=_fields(value.get("position"), 3, where),
+                     orientation=_fields(value.get("orientation"), 4, where), stamp=value.get("stamp"),
+                     static=bool(value.get("static", static)), line=line, frame_lines=lines,
+                     array=value["array"].strip(), match=str(value.get("match", "name")), valid=value.get("valid"))
 
 
 # --------------------------------------------------------------------------------------
@@ -270,7 +314,7 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
     tracks: dict[tuple[str, str], _Track] = {}
     dropped: Counter[str] = Counter()
     notes: list[str] = []
-    unstamped = 0
+    unstamped = untracked = 0
     try:
         by_topic = {c.topic: c for c in reader.connections}
         for spec in bag_map.topics:
@@ -280,6 +324,9 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
         for spec in bag_map.topics:
             where = f"{bag_map.source}, line {spec.line}"
             msgtype = by_topic[spec.topic].msgtype
+            if spec.array is not None:
+                untracked += _read_array_topic(reader, spec, bag_map, tracks, where, msgtype)
+                continue
             if spec.frames and msgtype not in TF_TYPES:
                 raise HaraInputError(f"{where}: 'frames' needs a tf topic, but {spec.topic!r} carries {msgtype}.")
             if not spec.frames:
@@ -335,10 +382,59 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
         reader.close()
     if unstamped:
         notes.append(f"{unstamped} messages had a zero header stamp; their receive time was used")
+    if untracked:
+        notes.append(f"{untracked} array elements said they were not tracked (their valid field); left out")
     empty = [t.body.name for t in tracks.values() if not t.times]
     if empty:
         raise HaraInputError(f"{path}: no messages on {', '.join(empty)}.")
     return list(tracks.values()), [f"{n} x {what}" for what, n in dropped.items()], notes
+
+
+def _read_array_topic(reader: Any, spec: TopicSpec, bag_map: BagMap, tracks: dict[tuple[str, str], _Track],
+                      where: str, msgtype: str) -> int:
+    """Add the samples of an array topic's bodies to ``tracks``; the number of elements flagged untracked."""
+    assert spec.array is not None
+    untracked = 0
+    position: str | tuple[str, ...] | None = spec.position
+    orientation: str | tuple[str, ...] | None = spec.orientation
+    connections = [c for c in reader.connections if c.topic == spec.topic]
+    for connection, log_ns, raw in reader.messages(connections=connections):
+        message = reader.deserialize(raw, connection.msgtype)
+        elements = list(_get(message, spec.array, where, msgtype))
+        stamp_ns = log_ns
+        stamp = spec.stamp or ("header.stamp" if hasattr(message, "header") else None)
+        if bag_map.time == "header" and stamp is not None:
+            stamp_ns = _nanoseconds(_get(message, stamp, where, msgtype)) or log_ns
+        named: dict[str, Any] = {}
+        for element in elements:
+            if not hasattr(element, spec.match):
+                raise HaraInputError(f"{where}: the elements of {spec.array!r} in {msgtype} have no field "
+                                     f"{spec.match!r} to match on (match:).")
+            named.setdefault(str(getattr(element, spec.match)), element)
+        for selector, target in spec.frames.items():
+            index = int(selector[1:]) if selector.startswith("#") else None
+            element = (elements[index] if index < len(elements) else None) if index is not None else named.get(selector)
+            if element is None:
+                continue
+            if spec.valid is not None and not bool(_get(element, spec.valid, where, f"an element of {spec.array!r}")):
+                untracked += 1
+                continue
+            if position is None or orientation is None:
+                nested = hasattr(element, "pose")
+                position = position or ("pose.position" if nested else "position")
+                orientation = orientation or ("pose.orientation" if nested else "orientation")
+            track = tracks.setdefault((spec.topic, selector), _Track(
+                SourceBody(selector, "", f"element of {spec.array}", where), target, spec.static,
+                spec.frame_lines.get(selector, spec.line)))
+            track.times.append(stamp_ns)
+            track.poses.append(_vector(element, position, "xyz", where, msgtype)
+                               + _vector(element, orientation, "xyzw", where, msgtype))
+    for selector in spec.frames:
+        if (spec.topic, selector) not in tracks:
+            raise HaraInputError(f"{bag_map.source}, line {spec.frame_lines.get(selector, spec.line)}: no element "
+                                 f"{selector!r} ({'index' if selector.startswith('#') else spec.match}) in "
+                                 f"{spec.array!r} on {spec.topic!r}, or it was never tracked.")
+    return untracked
 
 
 def import_rosbag(
