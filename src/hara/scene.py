@@ -26,6 +26,7 @@ import yaml
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
+from hara.geometry import compose_poses, invert_poses
 from hara.yaml_file import at_line, line_of, parse_yaml, read_yaml
 
 #: The fixed object property vocabulary, in the order of an object's 0/1 property vector.
@@ -74,7 +75,11 @@ MOTIVE_UPPER_BODY_BONES: tuple[tuple[str, str], ...] = (
     ("RFArm", "RHand"),
 )
 
-_OBJECT_KEYS = ("name", "type", "shape", "size", "color", "properties", "lid")
+_OBJECT_KEYS = ("name", "type", "shape", "size", "color", "properties", "lid", "offset")
+_OFFSET_KEYS = ("position", "orientation")
+
+#: The identity pose: position (m) and quaternion (x, y, z, w).
+IDENTITY_POSE: tuple[float, float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 _TOP_KEYS = ("name", "objects", "skeleton", "gaze")
 _SKELETON_KEYS = ("joints", "head", "left_hand", "right_hand", "rigid_bodies")
 _GAZE_KEYS = ("headset", "eye_in_headset")
@@ -121,6 +126,11 @@ class SceneObject:
         Properties from :data:`PROPERTIES`, in that order.
     lid : Lid or None
         For an openable lid, the base it closes and its hinge.
+    frame_offset : tuple of 7 float
+        The box frame in the tracked rigid-body frame: position (m) and unit quaternion
+        (x, y, z, w). Importers and live capture compose ``tracked * frame_offset``, so
+        recordings hold box-frame poses (local z is the top, the box centred on the origin);
+        the scene keeps the offset for reference. Identity by default.
     """
 
     body_id: int
@@ -131,6 +141,12 @@ class SceneObject:
     color: tuple[float, float, float, float]
     properties: tuple[str, ...]
     lid: Lid | None = None
+    frame_offset: tuple[float, float, float, float, float, float, float] = IDENTITY_POSE
+
+    @property
+    def has_frame_offset(self) -> bool:
+        """Whether the offset differs from the identity (by more than 1e-9)."""
+        return not np.allclose(self.frame_offset, IDENTITY_POSE, rtol=0.0, atol=1e-9)
 
     def has(self, prop: str) -> bool:
         """Whether the object has the property ``prop``."""
@@ -242,6 +258,11 @@ class Scene:
                     "hinge_axis": list(obj.lid.hinge_axis),
                     "hinge_point": list(obj.lid.hinge_point),
                 }
+            if obj.has_frame_offset:
+                entry["offset"] = {
+                    "position": [round(v, 6) for v in obj.frame_offset[:3]],
+                    "orientation": [round(v, 6) for v in obj.frame_offset[3:]],
+                }
             objects[obj.body_id] = entry
         skeleton: dict[str, Any] = {
             "joints": list(self.skeleton.joints),
@@ -263,6 +284,34 @@ class Scene:
 
     def replace_objects(self, objects: Sequence[SceneObject]) -> Scene:
         return dataclasses.replace(self, objects=tuple(objects))
+
+    @property
+    def frame_offsets(self) -> NDArray[np.float64]:
+        """Each object's :attr:`SceneObject.frame_offset`, shape (N, 7)."""
+        return np.array([obj.frame_offset for obj in self.objects], dtype=np.float64).reshape(-1, 7)
+
+    @property
+    def has_frame_offsets(self) -> bool:
+        """Whether any object's frame offset differs from the identity."""
+        return any(obj.has_frame_offset for obj in self.objects)
+
+
+def box_frame_poses(tracked_poses: NDArray[np.float64], scene: Scene) -> NDArray[np.float64]:
+    """Box-frame poses ``tracked * frame_offset`` of the scene's objects, shape (..., N, 7); NaN stays NaN.
+
+    Returns the input unchanged (not a copy) when no object has an offset.
+    """
+    if not scene.has_frame_offsets:
+        return tracked_poses
+    return compose_poses(tracked_poses, np.broadcast_to(scene.frame_offsets, np.shape(tracked_poses)))
+
+
+def tracked_frame_poses(box_poses: NDArray[np.float64], scene: Scene) -> NDArray[np.float64]:
+    """The inverse of :func:`box_frame_poses`: the rigid-body frames ``box * frame_offset^-1``, shape (..., N, 7)."""
+    if not scene.has_frame_offsets:
+        return box_poses
+    inverse = invert_poses(scene.frame_offsets)
+    return compose_poses(box_poses, np.broadcast_to(inverse, np.shape(box_poses)))
 
 
 # --------------------------------------------------------------------------------------
@@ -424,7 +473,37 @@ def _parse_object(key: Any, entry: Any, source: str, at: str) -> SceneObject:
         color=(color[0], color[1], color[2], color[3]),
         properties=properties,
         lid=lid,
+        frame_offset=_parse_offset(entry.get("offset"), name, source, entry),
     )
+
+
+def _parse_offset(
+    raw: Any, name: str, source: str, entry: Mapping[Any, Any]
+) -> tuple[float, float, float, float, float, float, float]:
+    """An object's ``offset: {position: [x, y, z], orientation: [qx, qy, qz, qw]}``, quaternion normalized."""
+    if raw is None:
+        return IDENTITY_POSE
+    if not isinstance(raw, Mapping):
+        raise HaraInputError(
+            f"{at_line(source, entry, 'offset')}: the 'offset' of object {name!r} must be a mapping with "
+            f"'position' (3 numbers, m) and 'orientation' (a quaternion x y z w). Got {raw!r} instead."
+        )
+    _check_keys(raw, _OFFSET_KEYS, source, f"the offset of object {name!r}")
+    position = _numbers(raw.get("position", [0.0, 0.0, 0.0]), 3)
+    if position is None:
+        raise HaraInputError(
+            f"{at_line(source, raw, 'position')}: the offset 'position' of object {name!r} must be 3 finite "
+            f"numbers in metres. Got {raw.get('position')!r} instead."
+        )
+    quaternion = _numbers(raw.get("orientation", [0.0, 0.0, 0.0, 1.0]), 4)
+    norm = float(np.linalg.norm(quaternion)) if quaternion is not None else 0.0
+    if quaternion is None or abs(norm - 1.0) > 0.01:
+        raise HaraInputError(
+            f"{at_line(source, raw, 'orientation')}: the offset 'orientation' of object {name!r} must be a unit "
+            f"quaternion of 4 finite numbers (x, y, z, w). Got {raw.get('orientation')!r} instead."
+        )
+    q = tuple(v / norm for v in quaternion)
+    return (position[0], position[1], position[2], q[0], q[1], q[2], q[3])
 
 
 def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid | None:

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.geometry import compose_quaternions, invert_quaternions, rotate_vectors
-from hara.scene import MOTIVE_UPPER_BODY_JOINTS, Scene, SceneObject, Skeleton
+from hara.scene import MOTIVE_UPPER_BODY_JOINTS, Scene, SceneObject, Skeleton, box_frame_poses
 from hara.yaml_file import line_of, read_yaml
 
 #: Full extent of the box that stands for a body of a generated scene, metres.
@@ -299,7 +299,8 @@ def map_bodies(
     A body maps, in this order, through its mapping-file entry (by name, then by id); as a
     skeleton bone "Skeleton 001_RHand" onto the joint of its bone name; by an integer id equal
     to an object's rigid-body id or a joint's stand-in rigid body; by its name equal to an
-    object's or joint's name (ignoring case, spaces, '_' and '-').
+    object's or joint's name (ignoring case, spaces, '_' and '-'). Object poses come out in
+    their box frames: each tracked pose composed with its object's ``frame_offset``.
 
     Parameters
     ----------
@@ -375,7 +376,7 @@ def map_bodies(
         untracked.append(f"all {len(joints_left)} joints of the skeleton")
     else:
         untracked += [f"joint {j}" for j in joints_left]
-    return MappedPoses(objects, joints, tuple(mapped), tuple(untracked), tuple(dropped))
+    return MappedPoses(box_frame_poses(objects, scene), joints, tuple(mapped), tuple(untracked), tuple(dropped))
 
 
 def scene_for_bodies(bodies: Sequence[SourceBody], *, name: str = "imported", source: str = "<input>") -> Scene:

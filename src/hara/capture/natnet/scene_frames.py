@@ -18,6 +18,10 @@ What a hara scene looks like to a NatNet client (what the stand-in Motive stream
   Motive, the root's parent is 0 (bone ids start at 1) and a frame's bone ids carry the skeleton
   id in their high 16 bits. Bone offsets are zero: a recording holds no rest pose.
 
+- An object whose scene gives a ``frame_offset`` is sent in its tracked rigid-body frame (the
+  recording's box-frame pose times the inverse offset), as Motive would send it; reading a frame
+  composes the offset again, so clients see box-frame poses.
+
 An untracked pose (any NaN) is sent with ``tracking_valid`` False and a zero position and
 identity orientation; reading a frame, an untracked or absent body gives NaN.
 
@@ -48,7 +52,7 @@ from hara.capture.natnet.frames import (
 )
 from hara.errors import HaraInputError
 from hara.recording import Recording
-from hara.scene import MOTIVE_UPPER_BODY_BONES, Scene
+from hara.scene import MOTIVE_UPPER_BODY_BONES, Scene, box_frame_poses, tracked_frame_poses
 
 SKELETON_ID = 1
 SKELETON_NAME = "Skeleton"
@@ -66,6 +70,7 @@ class _StreamLayout:
     has_headset: bool
     bone_joints: NDArray[np.intp]  # (B,) joint indices streamed as skeleton bones
     bone_ids: NDArray[np.int32]  # (B,) frame ids: skeleton id << 16 | bone id
+    scene: Scene | None = None  # set when an object has a frame offset (objects are sent in tracked frames)
 
 
 def _layout(scene: Scene) -> _StreamLayout:
@@ -87,6 +92,7 @@ def _layout(scene: Scene) -> _StreamLayout:
         has_headset=scene.headset_id is not None,
         bone_joints=np.asarray(bone_joints, dtype=np.intp),
         bone_ids=np.asarray([(SKELETON_ID << 16) | (j + 1) for j in bone_joints], dtype=np.int32),
+        scene=scene if scene.has_frame_offsets else None,
     )
 
 
@@ -155,6 +161,8 @@ def _frame(
     headset_pose: NDArray[np.float64] | None,
     params: int = 0,
 ) -> FrameOfData:
+    if layout.scene is not None:
+        object_poses = tracked_frame_poses(object_poses, layout.scene)
     parts = [object_poses, joint_poses[layout.standin_joints]]
     if layout.has_headset:
         parts.append(np.full((1, 7), np.nan) if headset_pose is None else headset_pose.reshape(1, 7))
@@ -292,12 +300,16 @@ class SceneMapping:
         The NatNet skeleton the joints read (-1 when the definitions have none with a joint's name).
     joint_bone_ids : ndarray of int64, shape (J,)
         The bone id (low 16 bits) each joint reads, -1 for none.
+    scene : Scene or None
+        The scene, when an object has a ``frame_offset``: object poses are composed with it
+        (tracked * offset), so they come out in box frames.
     """
 
     object_ids: NDArray[np.int64]
     joint_body_ids: NDArray[np.int64]
     skeleton_id: int
     joint_bone_ids: NDArray[np.int64]
+    scene: Scene | None = None
 
     @classmethod
     def from_definitions(cls, scene: Scene, definitions: ModelDefinitions | None) -> SceneMapping:
@@ -322,6 +334,7 @@ class SceneMapping:
             joint_bone_ids=np.asarray(
                 [-1 if joint in stand_ins else bone_ids.get(joint, -1) for joint in joints], dtype=np.int64
             ).reshape(-1),
+            scene=scene if scene.has_frame_offsets else None,
         )
 
     def poses(self, frame: FrameOfData) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -351,7 +364,10 @@ class SceneMapping:
                 found = _poses_by_layout([skeletons[i] for i in present], self.joint_bone_ids[bone_joints],
                                          mask=_BONE_ID_MASK)
                 joints[np.ix_(present, bone_joints)] = found
-        return from_bodies[:, :objects], joints, from_bodies[:, -1]
+        object_poses = from_bodies[:, :objects]
+        if self.scene is not None:
+            object_poses = box_frame_poses(object_poses, self.scene)
+        return object_poses, joints, from_bodies[:, -1]
 
 
 def _poses_by_layout(
