@@ -112,4 +112,17 @@ def test_table_and_rosbag_commands(tmp_path, capsys):
     status, out, err = run(capsys, "import", "rosbag", tmp_path / "t.mcap", "--topics")
     assert status == 0 and "/hara/objects/cup/pose" in out and "geometry_msgs/msg/PoseStamped" in out
     status, _, err = run(capsys, "import", "rosbag", tmp_path / "t.mcap", "--out", tmp_path / "b.h5")
-    assert status == 2 and "give --map, --scene and --out" in err
+    assert status == 2 and "give --scene and --out, and --map unless hara exported the bag" in err
+    # hara's own export comes back without a hand-written bag map: its pose topics, matched by name.
+    exported = read_recording(tmp_path / "t.h5")
+    (tmp_path / "t-scene.yaml").write_text(exported.scene.to_yaml())
+    status, out, err = run(capsys, "import", "rosbag", tmp_path / "t.mcap", "--scene", tmp_path / "t-scene.yaml",
+                           "--out", tmp_path / "b.h5")
+    assert status == 0, err
+    back = read_recording(tmp_path / "b.h5")
+    np.testing.assert_allclose(back.object_poses[:, 0, :3], exported.object_poses[:, 0, :3], atol=1e-6)
+    other = tmp_path / "other-scene.yaml"
+    other.write_text(exported.scene.to_yaml().replace("cup", "kettle"))
+    status, _, err = run(capsys, "import", "rosbag", tmp_path / "t.mcap", "--scene", other, "--out",
+                         tmp_path / "c.h5")
+    assert status == 2 and "not a bag hara exported" in err and "--map" in err

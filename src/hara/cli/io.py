@@ -17,6 +17,7 @@ from hara.errors import HaraInputError
 if TYPE_CHECKING:
     from hara.importers.bodies import BodyMapping
     from hara.importers.report import ImportResult
+    from hara.importers.rosbag import BagMap
     from hara.scene import Scene
 
 _PATH = click.Path(path_type=Path)
@@ -199,7 +200,8 @@ def import_labels_command(table_file: Path, into: Path, out: Path | None, force:
 
 @import_group.command("rosbag")
 @click.argument("bag", type=_PATH)
-@click.option("--map", "map_file", type=_PATH, default=None, help="Bag map (YAML): topics and tf frames -> scene.")
+@click.option("--map", "map_file", type=_PATH, default=None,
+              help="Bag map (YAML): topics and tf frames -> scene [default, for a bag hara exported: its pose topics].")
 @click.option("--scene", "scene_file", type=_PATH, default=None, help="The scene the bag map names.")
 @click.option("--out", type=_PATH, default=None, help="The session file to write.")
 @click.option("--rate", type=click.FloatRange(min=0.1), default=None, help="Frame rate of the session, Hz.")
@@ -215,10 +217,36 @@ def import_rosbag_command(bag: Path, map_file: Path | None, scene_file: Path | N
         for topic, (msgtype, count) in sorted(bag_topics(bag).items()):
             click.echo(f"{topic:<40} {msgtype:<45} {count}")
         return
-    if map_file is None or scene_file is None or out is None:
-        raise HaraInputError(f"{bag}: give --map, --scene and --out (or --topics to list the bag's topics).")
-    result = import_rosbag(bag, load_bag_map(map_file), scene=load_scene(scene_file), rate_hz=rate)
+    if scene_file is None or out is None:
+        raise HaraInputError(f"{bag}: give --scene and --out, and --map unless hara exported the bag (or --topics "
+                             "to list the bag's topics).")
+    scene = load_scene(scene_file)
+    bag_map = load_bag_map(map_file) if map_file is not None else _own_export_map(bag, scene)
+    result = import_rosbag(bag, bag_map, scene=scene, rate_hz=rate)
     _finish(result, out, force)
+
+
+def _own_export_map(bag: Path, scene: Scene) -> BagMap:
+    """The bag map of a bag that `hara export` wrote: its per-body pose topics, matched to the scene by name.
+
+    Raises
+    ------
+    HaraInputError
+        When the bag has none of the scene's bodies on hara's topics (then it needs a bag map).
+    """
+    from hara.exporters.ros_messages import ros_name
+    from hara.importers.bodies import Target
+    from hara.importers.rosbag import BagMap, TopicSpec, bag_topics
+
+    topics = bag_topics(bag)
+    specs = [TopicSpec(topic, Target("object", name)) for name in scene.object_names
+             if (topic := f"/hara/objects/{ros_name(name)}/pose") in topics]
+    specs += [TopicSpec(topic, Target("joint", name)) for name in scene.skeleton.joints
+              if (topic := f"/hara/joints/{ros_name(name)}/pose") in topics]
+    if not specs:
+        raise HaraInputError(f"{bag}: not a bag hara exported (no /hara/objects/NAME/pose topics of the scene's "
+                             "bodies); give a bag map with --map (see docs/importers.md).")
+    return BagMap(tuple(specs), source=f"{bag} (hara's own export: {len(specs)} pose topics matched by name)")
 
 
 @import_group.command("xdf")
