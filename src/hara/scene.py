@@ -260,8 +260,8 @@ class Scene:
                 }
             if obj.has_frame_offset:
                 entry["offset"] = {
-                    "position": [round(v, 6) for v in obj.frame_offset[:3]],
-                    "orientation": [round(v, 6) for v in obj.frame_offset[3:]],
+                    "position": [round(v, 6) + 0.0 for v in obj.frame_offset[:3]],  # + 0.0: no "-0.0"
+                    "orientation": [round(v, 6) + 0.0 for v in obj.frame_offset[3:]],
                 }
             objects[obj.body_id] = entry
         skeleton: dict[str, Any] = {

@@ -1,0 +1,222 @@
+"""Propose each object's frame offset (tracked rigid-body frame -> box frame) from a recording.
+
+Motive puts a rigid body's frame wherever its markers put it: a bottle's local y may point
+up, its pivot may sit at its neck. Features assume local z is the top and the box is centred
+on the pivot. :func:`fit_frame_offsets` looks at the frames where an object is tracked and
+still and proposes the correction:
+
+- the up axis: the local axis (and sign) most aligned with world +z on average over the still
+  frames; the correction turns it onto local +z (the smallest such turn, about x or y);
+- the centre: where the object rests on a plane object (its footprint under the object), the
+  lowest point of its box should touch the plane's top; the median gap is taken off along the
+  up axis.
+
+An object without still frames, or resting on no plane of the scene, keeps what it had and
+the proposal says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hara.geometry import (
+    axis_angle_quaternions,
+    compose_poses,
+    inverse_transform_points,
+    matrices_from_quaternions,
+    rest_height,
+    rotate_vectors,
+)
+from hara.recording import Recording
+from hara.scene import IDENTITY_POSE, Scene
+
+#: An object moving slower than this (m/s) in a tracked frame counts as still.
+STILL_SPEED_M_S = 0.03
+
+#: The span over which that speed is measured, seconds.
+STILL_WINDOW_S = 0.1
+
+#: Fewest still frames that make a proposal.
+MIN_STILL_FRAMES = 5
+
+_AXES = ("x", "y", "z")
+
+# Per (axis index, sign): the axis and angle (deg) of the turn that carries local +z onto it.
+_TURNS: dict[tuple[int, int], tuple[tuple[float, float, float], float]] = {
+    (2, 1): ((1.0, 0.0, 0.0), 0.0),
+    (2, -1): ((1.0, 0.0, 0.0), 180.0),
+    (1, 1): ((1.0, 0.0, 0.0), -90.0),
+    (1, -1): ((1.0, 0.0, 0.0), 90.0),
+    (0, 1): ((0.0, 1.0, 0.0), 90.0),
+    (0, -1): ((0.0, 1.0, 0.0), -90.0),
+}
+
+
+@dataclass(frozen=True)
+class OffsetProposal:
+    """The correction proposed for one object.
+
+    Attributes
+    ----------
+    name : str
+    correction : ndarray, shape (7,)
+        The new box frame in the recording's current box frame (position m, quaternion x y z w);
+        identity when nothing is proposed.
+    still_frames : int
+        Frames where the object was tracked and still.
+    up_axis : str
+        The current local axis found up, "+z", "-y", ...; "" without still frames.
+    up_fraction : float
+        Share of the still frames whose most upward local axis is ``up_axis``.
+    centre_shift_m : float or None
+        How far below the pivot (along the up axis) the box centre lies; None when the object
+        rests on no plane.
+    plane : str
+        The plane object it rests on ("" for none).
+    """
+
+    name: str
+    correction: NDArray[np.float64]
+    still_frames: int
+    up_axis: str = ""
+    up_fraction: float = 0.0
+    centre_shift_m: float | None = None
+    plane: str = ""
+
+    @property
+    def changed(self) -> bool:
+        return not np.allclose(self.correction, IDENTITY_POSE, atol=1e-9)
+
+    def describe(self) -> str:
+        """One line: "bottle: local -y is up (rotate 90 deg about x); centre 3.1 cm below the pivot"."""
+        if self.still_frames < MIN_STILL_FRAMES:
+            return (f"{self.name}: unchanged; tracked and still (< {100 * STILL_SPEED_M_S:g} cm/s) in "
+                    f"{self.still_frames} frames, fewer than {MIN_STILL_FRAMES}.")
+        index, sign = _AXES.index(self.up_axis[1]), 1 if self.up_axis[0] == "+" else -1
+        axis, angle = _TURNS[(index, sign)]
+        turn = "unchanged" if angle == 0 else f"rotate {angle:g} deg about {_AXES[int(np.argmax(axis))]}"
+        up = f"local {self.up_axis} is up ({turn}; {100 * self.up_fraction:.0f} % of {self.still_frames} still frames)"
+        if self.centre_shift_m is None:
+            return f"{self.name}: {up}; rests on no plane object, centre unchanged."
+        shift = self.centre_shift_m
+        where = "below" if shift >= 0 else "above"
+        return f"{self.name}: {up}; centre {100 * abs(shift):.1f} cm {where} the pivot (resting on {self.plane})."
+
+
+def still_frames(
+    recording: Recording, *, speed_m_s: float = STILL_SPEED_M_S, window_s: float = STILL_WINDOW_S
+) -> NDArray[np.bool_]:
+    """Per frame and object, whether it is tracked and moves slower than ``speed_m_s``, shape (T, N).
+
+    The speed is the displacement over ``window_s`` (to the frame that far ahead, and from the
+    frame that far back, both slow), so that tracking noise of a frame does not read as motion.
+    """
+    poses = recording.object_poses
+    tracked = np.isfinite(poses).all(axis=-1)
+    count = poses.shape[0]
+    if count < 2:
+        return np.zeros(tracked.shape, dtype=bool)
+    times = recording.times_s
+    span = max(1, min(count - 1, int(round(window_s / float(np.median(np.diff(times)))))))
+    speed = np.linalg.norm(poses[span:, :, :3] - poses[:-span, :, :3], axis=-1) / (times[span:] - times[:-span])[:, None]
+    with np.errstate(invalid="ignore"):
+        slow = speed < speed_m_s  # NaN (untracked at either end) is not slow
+    ahead = np.zeros(tracked.shape, dtype=bool)
+    behind = np.zeros(tracked.shape, dtype=bool)
+    ahead[:-span], behind[span:] = slow, slow
+    ahead[-span:], behind[:span] = behind[-span:], ahead[:span]  # the ends have one side only
+    return ahead & behind & tracked
+
+
+def _turn_quaternion(index: int, sign: int) -> NDArray[np.float64]:
+    axis, angle = _TURNS[(index, sign)]
+    return axis_angle_quaternions(np.asarray(axis), np.radians(angle))
+
+
+def _rest_gap(
+    recording: Recording, obj: int, frames: NDArray[np.intp], turned: NDArray[np.float64]
+) -> tuple[float, str] | None:
+    """Median height of the object's lowest box point above the top of the plane it rests on."""
+    scene = recording.scene
+    size = np.asarray(scene.objects[obj].size)
+    position = recording.object_poses[frames, obj, :3]
+    lowest = position[:, 2] - rest_height(turned, size)
+    best: tuple[float, str] | None = None
+    for plane in scene.with_properties("plane"):
+        if plane == obj:
+            continue
+        plane_poses = recording.object_poses[frames, plane]
+        ok = np.isfinite(plane_poses).all(axis=-1)
+        if not ok.any():
+            continue
+        local = inverse_transform_points(plane_poses[ok], position[ok])
+        half = 0.5 * np.asarray(scene.objects[plane].size)
+        over = (np.abs(local[:, 0]) <= half[0]) & (np.abs(local[:, 1]) <= half[1])
+        if over.sum() < MIN_STILL_FRAMES:
+            continue
+        top = plane_poses[ok][over, 2] + rest_height(plane_poses[ok][over, 3:], half * 2)
+        gap = float(np.median(lowest[ok][over] - top))
+        if best is None or abs(gap) < abs(best[0]):
+            best = (gap, scene.objects[plane].name)
+    return best
+
+
+def fit_object(recording: Recording, obj: int, still: NDArray[np.bool_]) -> OffsetProposal:
+    """The proposal for object ``obj`` from its still frames (``still``: (T,) bool)."""
+    name = recording.scene.objects[obj].name
+    frames = np.flatnonzero(still)
+    if frames.size < MIN_STILL_FRAMES:
+        return OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size))
+    q = recording.object_poses[frames, obj, 3:]
+    world_z_of_axes = matrices_from_quaternions(q)[:, 2, :]  # (S, 3): world z of local x, y, z
+    mean = world_z_of_axes.mean(axis=0)
+    index = int(np.argmax(np.abs(mean)))
+    sign = 1 if mean[index] >= 0 else -1
+    per_frame = np.argmax(np.abs(world_z_of_axes), axis=1)
+    agree = (per_frame == index) & (np.sign(world_z_of_axes[np.arange(frames.size), per_frame]) == sign)
+    turn = _turn_quaternion(index, sign)
+    rotation = np.concatenate([np.zeros(3), turn])
+    turned = compose_poses(recording.object_poses[frames, obj], rotation)[:, 3:]
+    rest = _rest_gap(recording, obj, frames, turned)
+    correction = rotation.copy()
+    if rest is not None:
+        correction[:3] = rotate_vectors(turn, np.array([0.0, 0.0, -rest[0]]))
+    return OffsetProposal(
+        name, correction, int(frames.size), f"{'+' if sign > 0 else '-'}{_AXES[index]}", float(agree.mean()),
+        None if rest is None else rest[0], "" if rest is None else rest[1],
+    )
+
+
+def fit_frame_offsets(recording: Recording, *, speed_m_s: float = STILL_SPEED_M_S) -> list[OffsetProposal]:
+    """One :class:`OffsetProposal` per scene object, in scene order."""
+    still = still_frames(recording, speed_m_s=speed_m_s)
+    return [fit_object(recording, i, still[:, i]) for i in range(len(recording.scene.objects))]
+
+
+def fitted_scene(scene: Scene, proposals: list[OffsetProposal]) -> Scene:
+    """The scene with each object's offset followed by its correction (``offset * correction``)."""
+    objects = []
+    for obj, proposal in zip(scene.objects, proposals, strict=True):
+        offset = compose_poses(np.asarray(obj.frame_offset), proposal.correction)
+        offset[3:] /= np.linalg.norm(offset[3:])
+        values = tuple(float(v) for v in offset)
+        objects.append(dataclasses.replace(obj, frame_offset=(values[0], values[1], values[2], values[3], values[4],
+                                                              values[5], values[6])))
+    return scene.replace_objects(objects)
+
+
+def corrected_recording(recording: Recording, proposals: list[OffsetProposal]) -> Recording:
+    """The recording as if imported with the fitted scene: box poses times each correction."""
+    corrections = np.stack([p.correction for p in proposals])
+    poses = compose_poses(recording.object_poses, np.broadcast_to(corrections, recording.object_poses.shape))
+    return dataclasses.replace(recording, scene=fitted_scene(recording.scene, proposals), object_poses=poses)
+
+
+def most_still_time(recording: Recording) -> float:
+    """The time of the frame where the most objects are still (the first such frame)."""
+    still = still_frames(recording)
+    return float(recording.times_s[int(np.argmax(still.sum(axis=1)))]) if len(recording) else 0.0
