@@ -206,3 +206,19 @@ def test_cli_scene_fit_refuses_a_scene_of_other_objects(tmp_path: Path, capsys) 
         "give the scene the session was imported with."
     ]
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_csv_export_of_a_scene_with_offsets_reimports_to_the_same_box_poses(tmp_path: Path) -> None:
+    from hara.exporters import write_csv_folder
+    from hara.importers import import_pose_table
+
+    tracks, _ = _tracks(np.random.default_rng(5))
+    scene = fitted_scene(_scene(), fit_frame_offsets(_recording(tracks, _scene())))
+    recording = _recording(tracks, scene)
+    folder = write_csv_folder(recording, tmp_path / "out")
+    # the file holds what the tracker sent (the bottle's frame turned), not the box
+    bottle_rows = [line for line in (folder / "poses.csv").read_text().splitlines() if ",bottle," in line]
+    first = np.array(bottle_rows[0].split(",")[3:10], dtype=float)
+    assert abs(first[3:] @ tracks.poses[0, 1, 3:]) == pytest.approx(1.0, abs=1e-6)
+    back = import_pose_table(folder / "poses.csv", scene=load_scene(folder / "scene.yaml"), units="m").recording
+    np.testing.assert_allclose(back.object_poses, recording.object_poses, atol=1e-6)

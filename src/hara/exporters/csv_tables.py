@@ -17,6 +17,7 @@ import numpy as np
 from hara.errors import HaraInputError
 from hara.labels import Segments, segments_to_csv
 from hara.recording import Recording
+from hara.scene import tracked_frame_poses
 
 
 def _pose_rows(times: np.ndarray, names: tuple[str, ...], kind: str, poses: np.ndarray) -> list[str]:
@@ -61,7 +62,9 @@ def write_csv_folder(
     scratch.chmod(0o777 & ~umask)  # mkdtemp makes it 700; the export gets a folder's usual mode
     try:
         header = "time_s,body,kind,x,y,z,qx,qy,qz,qw,valid"
-        rows = _pose_rows(recording.times_s, recording.scene.object_names, "object", recording.object_poses)
+        # objects in their tracked frames: importing with the scene (and its frame offsets) gives the poses back
+        tracked = tracked_frame_poses(recording.object_poses, recording.scene)
+        rows = _pose_rows(recording.times_s, recording.scene.object_names, "object", tracked)
         rows += _pose_rows(recording.times_s, recording.scene.skeleton.joints, "joint", recording.joint_poses)
         order = np.argsort([float(r.split(",", 1)[0]) for r in rows], kind="stable")
         (scratch / "poses.csv").write_text("\n".join([header, *(rows[i] for i in order)]) + "\n", encoding="utf-8")

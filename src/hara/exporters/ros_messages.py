@@ -32,6 +32,7 @@ import numpy as np
 
 from hara.labels import Segments
 from hara.recording import Recording
+from hara.scene import tracked_frame_poses
 
 WORLD_FRAME = "world"
 MARKER_PERIOD_S = 1.0
@@ -172,7 +173,8 @@ def session_messages(
     factory = MessageFactory(typestore)
     scene = recording.scene
     frame_ns = _time_ns(recording, recording.times_s)
-    named = [(object_frame(o), f"/hara/objects/{ros_name(o)}/pose", recording.object_poses[:, i])
+    objects = tracked_frame_poses(recording.object_poses, scene)  # as tracked: the import composes the offsets
+    named = [(object_frame(o), f"/hara/objects/{ros_name(o)}/pose", objects[:, i])
              for i, o in enumerate(scene.object_names)]
     named += [(joint_frame(j), f"/hara/joints/{ros_name(j)}/pose", recording.joint_poses[:, i])
               for i, j in enumerate(scene.skeleton.joints)]
