@@ -222,3 +222,31 @@ def test_csv_export_of_a_scene_with_offsets_reimports_to_the_same_box_poses(tmp_
     assert abs(first[3:] @ tracks.poses[0, 1, 3:]) == pytest.approx(1.0, abs=1e-6)
     back = import_pose_table(folder / "poses.csv", scene=load_scene(folder / "scene.yaml"), units="m").recording
     np.testing.assert_allclose(back.object_poses, recording.object_poses, atol=1e-6)
+
+
+def test_lsl_outlet_sends_tracked_frames_and_the_source_reads_box_frames() -> None:
+    """The LSL layout's two ends, without a network: what the outlet pushes and what the source makes of it."""
+    from typing import Any
+
+    from hara.capture.lsl.streams import LslMocapSource, MocapOutlet
+    from hara.importers.lsl_channels import mocap_channel_labels, mocap_channel_map
+
+    tracks, box = _tracks(np.random.default_rng(6))
+    scene = fitted_scene(_scene(), fit_frame_offsets(_recording(tracks, _scene())))
+    joints = np.full((3, len(scene.skeleton.joints), 7), np.nan)
+    pushed: list[Any] = []
+    outlet = object.__new__(MocapOutlet)
+    outlet.scene = scene
+    outlet._push = lambda times, samples: pushed.append(samples)  # type: ignore[method-assign]
+    outlet.push(np.arange(3.0), box[:3], joints)
+    samples = pushed[0].astype(np.float64)
+    sent = samples[:, 7:14]  # the bottle's channels follow the table's
+    assert np.all(np.abs(np.sum(sent[:, 3:] * tracks.poses[:3, 1, 3:], axis=1)) == pytest.approx(1.0, abs=1e-6))
+
+    source = object.__new__(LslMocapSource)
+    source.scene = scene
+    source.channels = mocap_channel_map(scene, mocap_channel_labels(scene))
+    source.nominal_rate_hz, source._last_frame, source._previous_stamp = 0.0, -1, np.nan
+    source._pull = lambda strictly_increasing: (samples, np.arange(3.0), np.arange(3.0))  # type: ignore[method-assign]
+    frames = source.poll()
+    np.testing.assert_allclose(frames.object_poses, box[:3], atol=1e-5)

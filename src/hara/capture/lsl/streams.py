@@ -35,7 +35,7 @@ from hara.importers.lsl_channels import (
     pupil_gaze_from_relay,
 )
 from hara.importers.pupil_export import DEFAULT_FAR_DISTANCE_M
-from hara.scene import Scene
+from hara.scene import Scene, box_frame_poses, tracked_frame_poses
 
 FloatArray = NDArray[np.float64]
 
@@ -172,7 +172,8 @@ class MocapOutlet(_Outlet):
             When a shape does not fit the scene, a time is not finite, or the outlet is closed.
         """
         times, single = _timestamps(times_s)
-        parts = [_rows(object_poses, times.size, single, (len(self.scene.objects), 7), "object poses"),
+        objects = _rows(object_poses, times.size, single, (len(self.scene.objects), 7), "object poses")
+        parts = [tracked_frame_poses(objects, self.scene),  # as tracked: readers compose the frame offsets
                  _rows(joint_poses, times.size, single, (len(self.scene.skeleton.joints), 7), "joint poses")]
         if self.scene.headset_id is not None:
             headset = np.full((times.size, 7), np.nan) if headset_poses is None else headset_poses
@@ -408,6 +409,7 @@ class LslMocapSource(_LslSource):
         if numbers.size:
             self._last_frame, self._previous_stamp = int(numbers[-1]), float(stamps[-1])
         objects, joints, headset = mocap_poses(samples, self.channels)
+        objects = box_frame_poses(objects, self.scene)  # tracked frames -> box frames (the scene's offsets)
         return MocapFrames(host_times_s=host, frame_numbers=numbers, device_times_s=stamps, object_poses=objects,
                            joint_poses=joints, headset_poses=headset)
 
