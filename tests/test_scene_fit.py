@@ -56,9 +56,11 @@ def _true_box_poses(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return times, np.stack([np.tile(table, (times.size, 1)), bottle], axis=1)
 
 
-def _tracks(rng: np.random.Generator) -> tuple[PoseTracks, np.ndarray]:
+def _tracks(rng: np.random.Generator, *, table_in_box: np.ndarray | None = None) -> tuple[PoseTracks, np.ndarray]:
     times, box = _true_box_poses(rng)
     tracked = box.copy()
+    if table_in_box is not None:
+        tracked[:, 0] = compose_poses(box[:, 0], np.broadcast_to(table_in_box, box[:, 0].shape))
     tracked[:, 1] = compose_poses(box[:, 1], np.broadcast_to(TRACKED_IN_BOX, box[:, 1].shape))
     bodies = (SourceBody("table", "1", "rigid body"), SourceBody("bottle", "2", "rigid body"))
     return PoseTracks(times, bodies, tracked), box
@@ -103,6 +105,15 @@ def test_fit_proposes_the_inverse_of_the_tracked_frame_and_reimport_is_upright()
     assert np.median(lowest) == pytest.approx(TABLE_TOP_M, abs=1e-3)
     horizontal = np.linalg.norm(reimported[:120, 1, :2] - box[:120, 1, :2], axis=1)
     assert np.median(horizontal) == pytest.approx(0.01, abs=1e-3)  # the unseen sideways centimetre
+
+
+def test_a_plane_in_a_turned_frame_is_turned_before_objects_rest_on_it() -> None:
+    table_in_box = np.concatenate([[0.0, 0.0, 0.0], axis_angle_quaternions(np.array([1.0, 0, 0]), np.radians(-90.0))])
+    tracks, _ = _tracks(np.random.default_rng(7), table_in_box=table_in_box)
+    table, bottle = fit_frame_offsets(_recording(tracks, _scene()))
+    assert table.up_axis == "-y" and table.centre_shift_m is None
+    assert bottle.up_axis == "-y" and bottle.plane == "table"
+    assert bottle.centre_shift_m == pytest.approx(0.08, abs=1e-3)
 
 
 def test_an_object_never_still_is_left_unchanged_and_says_so() -> None:
@@ -193,6 +204,9 @@ def test_cli_scene_fit_writes_the_scene_and_a_before_after_snapshot(tmp_path: Pa
     assert out.read_text() == before
     code, _, stderr = run_cli(capsys, "scene", "fit", session, "--out", out, "--force")
     assert code == 0, stderr
+    code, stdout, _ = run_cli(capsys, "scene", "check", out)
+    assert code == 0
+    assert "        box frame offset: (0.0, 8.0, 0.0) cm, turned 90 deg from the tracked frame" in stdout.splitlines()
 
 
 def test_cli_scene_fit_refuses_a_scene_of_other_objects(tmp_path: Path, capsys) -> None:  # noqa: ANN001

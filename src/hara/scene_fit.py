@@ -138,18 +138,22 @@ def _turn_quaternion(index: int, sign: int) -> NDArray[np.float64]:
 
 
 def _rest_gap(
-    recording: Recording, obj: int, frames: NDArray[np.intp], turned: NDArray[np.float64]
+    recording: Recording, turned: NDArray[np.float64], obj: int, frames: NDArray[np.intp]
 ) -> tuple[float, str] | None:
-    """Median height of the object's lowest box point above the top of the plane it rests on."""
+    """Median height of the object's lowest box point above the top of the plane it rests on.
+
+    ``turned`` (T, N, 7): every object's poses with its up axis already turned onto local z, so
+    that a plane's extent is measured in its own corrected frame too.
+    """
     scene = recording.scene
     size = np.asarray(scene.objects[obj].size)
-    position = recording.object_poses[frames, obj, :3]
-    lowest = position[:, 2] - rest_height(turned, size)
+    position = turned[frames, obj, :3]
+    lowest = position[:, 2] - rest_height(turned[frames, obj, 3:], size)
     best: tuple[float, str] | None = None
     for plane in scene.with_properties("plane"):
         if plane == obj:
             continue
-        plane_poses = recording.object_poses[frames, plane]
+        plane_poses = turned[frames, plane]
         ok = np.isfinite(plane_poses).all(axis=-1)
         if not ok.any():
             continue
@@ -165,36 +169,50 @@ def _rest_gap(
     return best
 
 
-def fit_object(recording: Recording, obj: int, still: NDArray[np.bool_]) -> OffsetProposal:
-    """The proposal for object ``obj`` from its still frames (``still``: (T,) bool)."""
-    name = recording.scene.objects[obj].name
-    frames = np.flatnonzero(still)
-    if frames.size < MIN_STILL_FRAMES:
-        return OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size))
-    q = recording.object_poses[frames, obj, 3:]
+def _up_axis(q: NDArray[np.float64]) -> tuple[int, int, float]:
+    """The local axis index and sign most aligned with world +z over orientations ``q`` (S, 4), and the
+    share of them whose most upward axis it is."""
     world_z_of_axes = matrices_from_quaternions(q)[:, 2, :]  # (S, 3): world z of local x, y, z
     mean = world_z_of_axes.mean(axis=0)
     index = int(np.argmax(np.abs(mean)))
     sign = 1 if mean[index] >= 0 else -1
     per_frame = np.argmax(np.abs(world_z_of_axes), axis=1)
-    agree = (per_frame == index) & (np.sign(world_z_of_axes[np.arange(frames.size), per_frame]) == sign)
-    turn = _turn_quaternion(index, sign)
-    rotation = np.concatenate([np.zeros(3), turn])
-    turned = compose_poses(recording.object_poses[frames, obj], rotation)[:, 3:]
-    rest = _rest_gap(recording, obj, frames, turned)
-    correction = rotation.copy()
-    if rest is not None:
-        correction[:3] = rotate_vectors(turn, np.array([0.0, 0.0, -rest[0]]))
-    return OffsetProposal(
-        name, correction, int(frames.size), f"{'+' if sign > 0 else '-'}{_AXES[index]}", float(agree.mean()),
-        None if rest is None else rest[0], "" if rest is None else rest[1],
-    )
+    agree = (per_frame == index) & (np.sign(world_z_of_axes[np.arange(q.shape[0]), per_frame]) == sign)
+    return index, sign, float(agree.mean())
 
 
 def fit_frame_offsets(recording: Recording, *, speed_m_s: float = STILL_SPEED_M_S) -> list[OffsetProposal]:
-    """One :class:`OffsetProposal` per scene object, in scene order."""
+    """One :class:`OffsetProposal` per scene object, in scene order.
+
+    First every object's up axis (from its still frames), then each centre against the planes
+    as turned by their own proposals.
+    """
     still = still_frames(recording, speed_m_s=speed_m_s)
-    return [fit_object(recording, i, still[:, i]) for i in range(len(recording.scene.objects))]
+    names = recording.scene.object_names
+    ups: dict[int, tuple[int, int, float]] = {}
+    rotations = np.tile(np.asarray(IDENTITY_POSE), (len(names), 1))
+    for obj in range(len(names)):
+        frames = np.flatnonzero(still[:, obj])
+        if frames.size >= MIN_STILL_FRAMES:
+            ups[obj] = _up_axis(recording.object_poses[frames, obj, 3:])
+            rotations[obj, 3:] = _turn_quaternion(*ups[obj][:2])
+    turned = compose_poses(recording.object_poses, np.broadcast_to(rotations, recording.object_poses.shape))
+    proposals = []
+    for obj, name in enumerate(names):
+        frames = np.flatnonzero(still[:, obj])
+        if obj not in ups:
+            proposals.append(OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size)))
+            continue
+        index, sign, agree = ups[obj]
+        rest = _rest_gap(recording, turned, obj, frames)
+        correction = rotations[obj].copy()
+        if rest is not None:
+            correction[:3] = rotate_vectors(correction[3:], np.array([0.0, 0.0, -rest[0]]))
+        proposals.append(OffsetProposal(
+            name, correction, int(frames.size), f"{'+' if sign > 0 else '-'}{_AXES[index]}", agree,
+            None if rest is None else rest[0], "" if rest is None else rest[1],
+        ))
+    return proposals
 
 
 def fitted_scene(scene: Scene, proposals: list[OffsetProposal]) -> Scene:

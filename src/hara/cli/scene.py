@@ -18,6 +18,8 @@ def scene() -> None:
 @click.argument("scene_file", type=click.Path(path_type=Path))
 def scene_check(scene_file: Path) -> None:
     """Validate SCENE_FILE and list its objects."""
+    import numpy as np
+
     from hara.scene import load_scene
 
     loaded = load_scene(scene_file)
@@ -25,6 +27,10 @@ def scene_check(scene_file: Path) -> None:
     for obj in loaded.objects:
         size = " x ".join(f"{100 * s:g}" for s in obj.size)
         click.echo(f"  {obj.body_id:>4}  {obj.name:<14} {obj.shape:<8} {size:<18} cm  {', '.join(obj.properties)}")
+        if obj.has_frame_offset:
+            position = ", ".join(f"{100 * v + 0.0:.1f}" for v in obj.frame_offset[:3])
+            turn = 2 * np.degrees(np.arccos(min(1.0, abs(obj.frame_offset[6]))))
+            click.echo(f"        box frame offset: ({position}) cm, turned {turn:.0f} deg from the tracked frame")
 
 
 @scene.command("default")
