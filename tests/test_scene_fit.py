@@ -20,7 +20,7 @@ from hara.geometry import (
 from hara.importers.bodies import PoseTracks, SourceBody, map_bodies
 from hara.recording import Recording
 from hara.recording_file import write_recording
-from hara.scene import MOTIVE_UPPER_BODY_JOINTS, Scene, SceneObject, Skeleton, load_scene, scene_from_yaml
+from hara.scene import MOTIVE_UPPER_BODY_JOINTS, Lid, Scene, SceneObject, Skeleton, load_scene, scene_from_yaml
 from hara.scene_fit import fit_frame_offsets, fitted_scene
 from hara_testing import run_cli
 
@@ -114,6 +114,27 @@ def test_a_plane_in_a_turned_frame_is_turned_before_objects_rest_on_it() -> None
     assert table.up_axis == "-y" and table.centre_shift_m is None
     assert bottle.up_axis == "-y" and bottle.plane == "table"
     assert bottle.centre_shift_m == pytest.approx(0.08, abs=1e-3)
+
+
+def test_an_object_lying_on_its_side_as_its_box_says_and_a_lid_are_left_unchanged() -> None:
+    tracks, _ = _tracks(np.random.default_rng(8))
+    poses = tracks.poses.copy()
+    on_side = axis_angle_quaternions(np.array([1.0, 0, 0]), np.radians(90.0))  # local z horizontal, local y up
+    poses[:, 1] = np.concatenate([[0.1, -0.05, TABLE_TOP_M + 0.035], on_side])  # resting on its 7 cm side
+    scene = _scene()
+    lid = SceneObject(3, "cap", "cap", "cylinder", (0.03, 0.03, 0.01), (0.9, 0.1, 0.1, 1.0), ("openable",),
+                      lid=Lid("bottle"))
+    scene = scene.replace_objects((*scene.objects, lid))
+    bodies = (*tracks.bodies, SourceBody("cap", "3", "rigid body"))
+    cap = np.tile(np.concatenate([[0.3, 0.0, TABLE_TOP_M + 0.2], on_side]), (poses.shape[0], 1, 1))
+    table, bottle, cap_proposal = fit_frame_offsets(
+        _recording(PoseTracks(tracks.times_s, bodies, np.concatenate([poses, cap], axis=1)), scene))
+    assert not bottle.changed and bottle.kept and bottle.up_axis == "+y"
+    assert bottle.describe() == (
+        "bottle: local +y is up, but its box as given rests on table (within 1 cm): lying on its side, unchanged.")
+    assert not cap_proposal.changed
+    assert cap_proposal.describe() == (
+        "cap: a lid (resting closed or hinged open says nothing of its frame): not fitted, unchanged.")
 
 
 def test_an_object_never_still_is_left_unchanged_and_says_so() -> None:

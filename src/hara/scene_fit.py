@@ -12,7 +12,8 @@ still and proposes the correction:
   up axis.
 
 An object without still frames, or resting on no plane of the scene, keeps what it had and
-the proposal says so.
+the proposal says so; so does an object whose box as given already rests on a plane although
+its local z is not up (a scrubber on its side), and a lid (its frame is its hinge's).
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ STILL_SPEED_M_S = 0.03
 
 #: The span over which that speed is measured, seconds.
 STILL_WINDOW_S = 0.1
+
+#: A box whose lowest point lies within this of a plane's top rests on it as given, metres.
+REST_TOLERANCE_M = 0.01
 
 #: Fewest still frames that make a proposal.
 MIN_STILL_FRAMES = 5
@@ -77,6 +81,11 @@ class OffsetProposal:
         rests on no plane.
     plane : str
         The plane object it rests on ("" for none).
+    kept : bool
+        Its up axis is not local +z, but its box as given rests on the plane (within
+        :data:`REST_TOLERANCE_M`): an object lying on its side, left unchanged.
+    lid : bool
+        A lid (its frame is its hinge's; it rests closed or hinged open): not fitted.
     """
 
     name: str
@@ -86,6 +95,8 @@ class OffsetProposal:
     up_fraction: float = 0.0
     centre_shift_m: float | None = None
     plane: str = ""
+    kept: bool = False
+    lid: bool = False
 
     @property
     def changed(self) -> bool:
@@ -93,9 +104,14 @@ class OffsetProposal:
 
     def describe(self) -> str:
         """One line: "bottle: local -y is up (rotate 90 deg about x); centre 3.1 cm below the pivot"."""
+        if self.lid:
+            return f"{self.name}: a lid (resting closed or hinged open says nothing of its frame): not fitted, unchanged."
         if self.still_frames < MIN_STILL_FRAMES:
             return (f"{self.name}: unchanged; tracked and still (< {100 * STILL_SPEED_M_S:g} cm/s) in "
                     f"{self.still_frames} frames, fewer than {MIN_STILL_FRAMES}.")
+        if self.kept:
+            return (f"{self.name}: local {self.up_axis} is up, but its box as given rests on {self.plane} "
+                    f"(within {100 * REST_TOLERANCE_M:g} cm): lying on its side, unchanged.")
         index, sign = _AXES.index(self.up_axis[1]), 1 if self.up_axis[0] == "+" else -1
         axis, angle = _TURNS[(index, sign)]
         turn = "unchanged" if angle == 0 else f"rotate {angle:g} deg about {_AXES[int(np.argmax(axis))]}"
@@ -138,35 +154,36 @@ def _turn_quaternion(index: int, sign: int) -> NDArray[np.float64]:
 
 
 def _rest_gap(
-    recording: Recording, turned: NDArray[np.float64], obj: int, frames: NDArray[np.intp]
+    scene: Scene, turned: NDArray[np.float64], own: NDArray[np.float64], obj: int, frames: NDArray[np.intp]
 ) -> tuple[float, str] | None:
     """Median height of the object's lowest box point above the top of the plane it rests on.
 
-    ``turned`` (T, N, 7): every object's poses with its up axis already turned onto local z, so
-    that a plane's extent is measured in its own corrected frame too.
+    ``turned`` (T, N, 7): every object's poses with its up axis turned onto local z, so that a
+    plane's extent is measured in its corrected frame; ``own`` (S, 7): the object's poses in
+    the ``frames`` to test. The plane it rests on: a plane object under the object's centre
+    whose top lies below that centre; of several, the highest.
     """
-    scene = recording.scene
     size = np.asarray(scene.objects[obj].size)
-    position = turned[frames, obj, :3]
-    lowest = position[:, 2] - rest_height(turned[frames, obj, 3:], size)
-    best: tuple[float, str] | None = None
+    position = own[:, :3]
+    lowest = position[:, 2] - rest_height(own[:, 3:], size)
+    best: tuple[float, float, str] | None = None  # (median top, gap, plane)
     for plane in scene.with_properties("plane"):
         if plane == obj:
             continue
         plane_poses = turned[frames, plane]
         ok = np.isfinite(plane_poses).all(axis=-1)
-        if not ok.any():
+        if ok.sum() < MIN_STILL_FRAMES:
             continue
         local = inverse_transform_points(plane_poses[ok], position[ok])
         half = 0.5 * np.asarray(scene.objects[plane].size)
-        over = (np.abs(local[:, 0]) <= half[0]) & (np.abs(local[:, 1]) <= half[1])
-        if over.sum() < MIN_STILL_FRAMES:
+        top = plane_poses[ok, 2] + rest_height(plane_poses[ok, 3:], half * 2)
+        under = (np.abs(local[:, 0]) <= half[0]) & (np.abs(local[:, 1]) <= half[1]) & (top < position[ok, 2])
+        if under.sum() < MIN_STILL_FRAMES:
             continue
-        top = plane_poses[ok][over, 2] + rest_height(plane_poses[ok][over, 3:], half * 2)
-        gap = float(np.median(lowest[ok][over] - top))
-        if best is None or abs(gap) < abs(best[0]):
-            best = (gap, scene.objects[plane].name)
-    return best
+        level = float(np.median(top[under]))
+        if best is None or level > best[0]:
+            best = (level, float(np.median(lowest[ok][under] - top[under])), scene.objects[plane].name)
+    return None if best is None else (best[1], best[2])
 
 
 def _up_axis(q: NDArray[np.float64]) -> tuple[int, int, float]:
@@ -193,7 +210,7 @@ def fit_frame_offsets(recording: Recording, *, speed_m_s: float = STILL_SPEED_M_
     rotations = np.tile(np.asarray(IDENTITY_POSE), (len(names), 1))
     for obj in range(len(names)):
         frames = np.flatnonzero(still[:, obj])
-        if frames.size >= MIN_STILL_FRAMES:
+        if frames.size >= MIN_STILL_FRAMES and recording.scene.objects[obj].lid is None:
             ups[obj] = _up_axis(recording.object_poses[frames, obj, 3:])
             rotations[obj, 3:] = _turn_quaternion(*ups[obj][:2])
     turned = compose_poses(recording.object_poses, np.broadcast_to(rotations, recording.object_poses.shape))
@@ -201,11 +218,20 @@ def fit_frame_offsets(recording: Recording, *, speed_m_s: float = STILL_SPEED_M_
     for obj, name in enumerate(names):
         frames = np.flatnonzero(still[:, obj])
         if obj not in ups:
-            proposals.append(OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size)))
+            lid = recording.scene.objects[obj].lid is not None
+            proposals.append(OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size), lid=lid))
             continue
         index, sign, agree = ups[obj]
-        rest = _rest_gap(recording, turned, obj, frames)
+        rest = _rest_gap(recording.scene, turned, turned[frames, obj], obj, frames)
         correction = rotations[obj].copy()
+        if (index, sign) != (2, 1):
+            as_given = _rest_gap(recording.scene, turned, recording.object_poses[frames, obj], obj, frames)
+            if as_given is not None and abs(as_given[0]) <= REST_TOLERANCE_M:
+                # its box as given already lies on the plane (a scrubber on its side): keep the frame
+                proposals.append(OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size),
+                                                f"{'+' if sign > 0 else '-'}{_AXES[index]}", agree, as_given[0],
+                                                as_given[1], kept=True))
+                continue
         if rest is not None:
             correction[:3] = rotate_vectors(correction[3:], np.array([0.0, 0.0, -rest[0]]))
         proposals.append(OffsetProposal(
