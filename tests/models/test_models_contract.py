@@ -26,7 +26,8 @@ SMALL: dict[str, dict[str, object]] = {
 
 
 def test_every_registered_model_is_in_the_contract():
-    assert sorted(available()) == sorted(SMALL)
+    # Other tests register their own small models (named test_*) in the same process.
+    assert sorted(n for n in available() if not n.startswith("test_")) == sorted(SMALL)
 
 
 @pytest.fixture(scope="module")
