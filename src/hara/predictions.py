@@ -494,6 +494,12 @@ def read_predictions(path: str | Path) -> Predictions:
     except OSError as exc:
         raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({exc}).") from exc
     with root:
+        return _read_open_predictions(root, path)
+
+
+def _read_open_predictions(root: h5py.File, path: Path) -> Predictions:
+    """The body of :func:`read_predictions`; every error of h5py or of the values becomes a HaraInputError."""
+    try:
         if _text(root.attrs.get("format", "")) != FORMAT_NAME:
             other = other_hara_file(path, root.attrs.get("format"), FORMAT_NAME)
             if other is not None:
@@ -506,29 +512,28 @@ def read_predictions(path: str | Path) -> Predictions:
             raise HaraInputError(
                 f"{path}: predictions format version {version} is not supported; this hara reads version {FORMAT_VERSION}."
             )
-        try:
-            names = json.loads(_text(root.attrs["vocabulary"]))
-            vocabulary = LabelVocabulary(tuple(str(n) for n in names), _text(root.attrs["background"]))
-            recognition = _read_recognition(root, path)
-            anticipation, object_names, joint_names = _read_anticipation(root, path)
-            if recognition is None and anticipation is None:
-                raise HaraInputError(f"{path}: holds neither /recognition nor /anticipation.")
-            return Predictions(
-                vocabulary=vocabulary,
-                model=_text(root.attrs.get("model", "")),
-                recognition=recognition,
-                anticipation=anticipation,
-                object_names=object_names,
-                joint_names=joint_names,
-                score_kind=_text(root.attrs.get("score_kind", "probability")),
-                session=_text(root.attrs.get("session", "")),
-                metadata={str(k): str(v) for k, v in json.loads(_text(root.attrs.get("metadata_json", "{}"))).items()},
-            )
-        except HaraInputError as exc:
-            message = str(exc)
-            raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
-        except (KeyError, ValueError, TypeError, OSError) as exc:
-            raise HaraInputError(f"{path}: the predictions file is damaged ({exc}).") from exc
+        names = json.loads(_text(root.attrs["vocabulary"]))
+        vocabulary = LabelVocabulary(tuple(str(n) for n in names), _text(root.attrs["background"]))
+        recognition = _read_recognition(root, path)
+        anticipation, object_names, joint_names = _read_anticipation(root, path)
+        if recognition is None and anticipation is None:
+            raise HaraInputError(f"{path}: holds neither /recognition nor /anticipation.")
+        return Predictions(
+            vocabulary=vocabulary,
+            model=_text(root.attrs.get("model", "")),
+            recognition=recognition,
+            anticipation=anticipation,
+            object_names=object_names,
+            joint_names=joint_names,
+            score_kind=_text(root.attrs.get("score_kind", "probability")),
+            session=_text(root.attrs.get("session", "")),
+            metadata={str(k): str(v) for k, v in json.loads(_text(root.attrs.get("metadata_json", "{}"))).items()},
+        )
+    except HaraInputError as exc:
+        message = str(exc)
+        raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
+    except (KeyError, ValueError, TypeError, OSError, RuntimeError) as exc:  # h5py: damaged metadata or heaps
+        raise HaraInputError(f"{path}: the predictions file is damaged ({exc}).") from exc
 
 
 def _require(group: h5py.Group, names: tuple[str, ...], path: Path) -> dict[str, NDArray[Any]]:
