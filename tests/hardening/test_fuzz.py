@@ -405,3 +405,16 @@ def test_a_damaged_symbol_table_of_a_predictions_file_is_refused(valid, cases):
     path = _write(cases, "snod.h5", data.replace(b"SNOD", b"XNOD"))  # h5py raised RuntimeError here
     with pytest.raises(HaraInputError, match=r"snod.h5: the predictions file is damaged \(.*symbol table"):
         read_predictions(path)
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    (10, 99, r"That compression method is not supported"),  # zipfile raised NotImplementedError
+    (8, 1, r"encrypted"),  # the general-purpose flags: bit 0 marks the member encrypted (zipfile: RuntimeError)
+])
+def test_a_model_file_with_a_damaged_zip_directory_is_refused(valid, cases, field, value, message):
+    data = bytearray(valid["model"].read_bytes())
+    entry = data.find(b"PK\x01\x02")  # the first member's entry in the central directory
+    struct.pack_into("<H", data, entry + field, value)
+    path = _write(cases, "zip.hara-model", bytes(data))
+    with pytest.raises(HaraInputError, match=rf"zip.hara-model: the model file is damaged \(.*{message}"):
+        load_model(path)

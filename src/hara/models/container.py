@@ -140,8 +140,9 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) ->
         raise HaraInputError(f"{path}: the member {info.filename!r} is too large ({info.file_size} bytes).")
     try:
         return archive.read(info)
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as exc:
-        # A bad CRC raises BadZipFile; a flip that breaks the deflate stream itself, zlib.error.
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as exc:
+        # A bad CRC raises BadZipFile; a flip that breaks the deflate stream itself, zlib.error; one in the
+        # compression method, NotImplementedError; one in the flags that marks the member encrypted, RuntimeError.
         raise HaraInputError(f"{path}: the model file is damaged ({info.filename}: {exc}).") from exc
 
 
