@@ -197,16 +197,13 @@ class LiveBuffer:
         int
             How many frames were kept.
         """
-        times = np.asarray(times_s, dtype=np.float64).reshape(-1)
-        keep = _in_order(times, self.newest_frame_s, strict=True)
-        self.frames_out_of_order += int(times.size - np.count_nonzero(keep))
-        if not keep.any():
+        rows, refused = _rows_in_order(times_s, arrival_s, self.newest_frame_s, strict=True,
+                                       objects=(object_poses, None), joints=(joint_poses, None))
+        self.frames_out_of_order += refused
+        if rows is None:
             return 0
-        arrivals = np.broadcast_to(np.asarray(arrival_s, dtype=np.float64), times.shape)
-        self._frames.write({"times": times[keep], "arrivals": arrivals[keep],
-                            "objects": np.asarray(object_poses, dtype=np.float64)[keep],
-                            "joints": np.asarray(joint_poses, dtype=np.float64)[keep]})
-        return int(np.count_nonzero(keep))
+        self._frames.write(rows)
+        return int(rows["times"].size)
 
     def add_gaze(self, times_s: npt.ArrayLike, origins: npt.ArrayLike, far_points: npt.ArrayLike,
                  confidence: npt.ArrayLike, *, arrival_s: npt.ArrayLike | float = math.nan) -> int:
@@ -226,21 +223,17 @@ class LiveBuffer:
         int
             How many samples were kept.
         """
-        times = np.asarray(times_s, dtype=np.float64).reshape(-1)
-        keep = _in_order(times, self.newest_gaze_s, strict=False)
-        self.gaze_out_of_order += int(times.size - np.count_nonzero(keep))
-        if not keep.any():
+        rows, refused = _rows_in_order(times_s, arrival_s, self.newest_gaze_s, strict=False,
+                                       origins=(origins, (-1, 3)), far_points=(far_points, (-1, 3)),
+                                       confidence=(confidence, (-1,)))
+        self.gaze_out_of_order += refused
+        if rows is None:
             return 0
-        arrivals = np.broadcast_to(np.asarray(arrival_s, dtype=np.float64), times.shape)
-        rows = {"times": times[keep], "arrivals": arrivals[keep],
-                "origins": np.asarray(origins, dtype=np.float64).reshape(-1, 3)[keep],
-                "far_points": np.asarray(far_points, dtype=np.float64).reshape(-1, 3)[keep],
-                "confidence": np.asarray(confidence, dtype=np.float64).reshape(-1)[keep]}
         self._gaze.write(rows)
         valid = _valid_gaze(rows["origins"], rows["far_points"], rows["confidence"])
         if valid.any():
             self._newest_valid_gaze_s = max(self._newest_valid_gaze_s, float(rows["times"][valid][-1]))
-        return int(np.count_nonzero(keep))
+        return int(rows["times"].size)
 
     # ----------------------------------------------------------------------------------
     # Reading
@@ -329,6 +322,23 @@ def _valid_gaze(origins: FloatArray, far_points: FloatArray, confidence: FloatAr
     out: NDArray[np.bool_] = np.isfinite(origins).all(axis=1) & np.isfinite(far_points).all(axis=1) \
         & (confidence > 0)
     return out
+
+
+def _rows_in_order(times_s: npt.ArrayLike, arrival_s: npt.ArrayLike | float, newest_s: float, *, strict: bool,
+                   **columns: tuple[npt.ArrayLike, tuple[int, ...] | None]) -> tuple[dict[str, FloatArray] | None, int]:
+    """The rows of a batch that come in order after ``newest_s`` (times, arrivals and each column, float64),
+    or None when none does, and how many were refused. A column is (values, shape to reshape to, or None)."""
+    times = np.asarray(times_s, dtype=np.float64).reshape(-1)
+    keep = _in_order(times, newest_s, strict=strict)
+    refused = int(times.size - np.count_nonzero(keep))
+    if not keep.any():
+        return None, refused
+    arrivals = np.broadcast_to(np.asarray(arrival_s, dtype=np.float64), times.shape)
+    rows = {"times": times[keep], "arrivals": arrivals[keep]}
+    for name, (values, shape) in columns.items():
+        array = np.asarray(values, dtype=np.float64)
+        rows[name] = (array if shape is None else array.reshape(shape))[keep]
+    return rows, refused
 
 
 def _in_order(times: FloatArray, newest_s: float, *, strict: bool) -> NDArray[np.bool_]:
