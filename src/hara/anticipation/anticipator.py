@@ -177,6 +177,7 @@ class Anticipator:
         vocabulary = model.vocabulary_
         self.label_samplers = LabelSamplers.of(vocabulary, sampler_map)
         self.activities: tuple[str, ...] = self.label_samplers.activities
+        self._label_index = {name: i for i, name in enumerate(vocabulary.names)}
         self.times_s = future_times(self.horizon_s)
         self.prior = prior
         self._log_class_prior = np.zeros(len(vocabulary))
@@ -201,9 +202,7 @@ class Anticipator:
 
     def label_ids(self, trajectories: Trajectories) -> IntArray:
         """The model's label id of each trajectory (named by :meth:`sample`), -1 for a name it does not know."""
-        names = self.model.vocabulary_.names
-        index = {name: i for i, name in enumerate(names)}
-        return np.array([index.get(a, -1) for a in trajectories.activities], dtype=np.int64)
+        return np.array([self._label_index.get(a, -1) for a in trajectories.activities], dtype=np.int64)
 
     def sample(self, recording: Recording, time_s: float, rng: np.random.Generator) -> tuple[SceneState, Trajectories]:
         """The state at ``time_s`` and the sampled futures, each named by the label it is scored as."""

@@ -121,6 +121,13 @@ class LabelSamplers:
                           if i not in covered and name != vocabulary.background)
         return cls({a: tuple(ids) for a, ids in labels_of.items() if ids}, uncovered)
 
+    def never_anticipated(self, model_name: str) -> str | None:
+        """The one-line note on the labels no sampler stands for (None when every label has one)."""
+        if not self.uncovered:
+            return None
+        return (f"note: {model_name!r}: no sampler makes futures of {', '.join(self.uncovered)}, so they are never "
+                "anticipated; map them onto samplers with --sampler-map (docs/own-data.md).")
+
     @property
     def activities(self) -> tuple[str, ...]:
         """The sampler activities that stand for some label, in sampling order."""

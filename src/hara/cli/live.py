@@ -80,9 +80,9 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
         if model is not None:
             check_model_fits(model, scene)  # a scene from Motive may lack the objects the models know
     anticipator = Anticipator(scorer, horizon_s=horizon_s, sampler_map=sampler_map) if anticipation_rate_hz > 0 else None
-    if anticipator is not None and anticipator.uncovered:
-        say(f"note: no sampler makes futures of {', '.join(anticipator.uncovered)}, so they are never anticipated; "
-            "map them onto samplers with --sampler-map (docs/own-data.md).")
+    note = anticipator.label_samplers.never_anticipated(scorer.name) if anticipator is not None else None
+    if note is not None:
+        say(note)
     loop = LiveLoop(recognizer, scene, rate_hz=rate_hz, smoother=_smoother(recognizer, smooth),
                     anticipator=anticipator, anticipation_rate_hz=anticipation_rate_hz or 1.0, publish=publish,
                     fallback=fallback, fallback_smoother=_smoother(fallback, smooth), gaze_timeout_s=gaze_timeout_s,

@@ -57,11 +57,10 @@ def predict(model_paths: tuple[Path, ...], sessions: tuple[Path, ...], out_dir: 
     sampler_map = SamplerMap.read(sampler_map_path) if sampler_map_path is not None else None
     anticipators = {model.name: Anticipator(model, horizon_s=horizon_s, sampler_map=sampler_map)
                     for model in models} if anticipate else {}
-    for model in models:
-        if anticipate and anticipators[model.name].uncovered:
-            click.echo(f"note: {model.name!r}: no sampler makes futures of {', '.join(anticipators[model.name].uncovered)}"
-                       f", so they are never anticipated; map them onto samplers with --sampler-map "
-                       "(docs/own-data.md).", err=True)
+    for ahead in anticipators.values():
+        note = ahead.label_samplers.never_anticipated(ahead.model.name)
+        if note is not None:
+            click.echo(note, err=True)
     existing = [path for path in targets.values() if path.exists()]
     if existing and not force:
         raise HaraInputError(f"{existing[0]}: already exists; pass --force to overwrite it.")

@@ -19,6 +19,7 @@ import numpy as np
 
 from hara.anticipation.anticipator import DEFAULT_HORIZON_S, DEFAULT_TOP_K, Anticipator, thesis_sampler
 from hara.anticipation.labels import FallbackSampler, SamplerMap
+from hara.anticipation.rollout import future_times
 from hara.data.datasets import DatasetSplit
 from hara.evaluation.anticipation import (
     ANTICIPATION_RATE_HZ,
@@ -87,17 +88,16 @@ def run_anticipation(
 
     libraries: dict[float, MotionLibrary] = {}
 
-    def library_for(model: Recognizer) -> MotionLibrary:
-        times = Anticipator(model, horizon_s=horizon_s).times_s
+    def library() -> MotionLibrary:  # built once, for the first row that needs it
         if horizon_s not in libraries:
-            libraries[horizon_s] = MotionLibrary.from_dataset(split.train, times, horizon_s)
+            libraries[horizon_s] = MotionLibrary.from_dataset(split.train, future_times(horizon_s), horizon_s)
         return libraries[horizon_s]
 
     for model in scorers:
         anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler_map=sampler_map)
         if anticipator.uncovered:
             uncovered = anticipator.uncovered
-            sampler = FallbackSampler(thesis_sampler(), library_for(model), uncovered)
+            sampler = FallbackSampler(thesis_sampler(), library(), uncovered)
             anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=sampler,
                                       sampler_map=sampler_map)
             if say is not None:
@@ -110,7 +110,7 @@ def run_anticipation(
         name = f"{model.name} + data-driven sampler"
         if progress is not None:
             progress(f"{name}: motion library", 0, len(samples))
-        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=library_for(model),
+        anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler=library(),
                                   sampler_map=sampler_map)
         rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=name, progress=bar(name)))
     if direct_model is not None:
