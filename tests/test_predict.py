@@ -135,3 +135,5 @@ def test_anticipation_with_a_lab_s_labels_says_which_have_no_sampler_and_uses_th
     code, _, err = run_cli(capsys, "predict", "--model", model_path, short, "--out", tmp_path / "q", "--anticipate",
                            "--sampler-map", mapping)
     assert code == 2 and "the model has no label 'reach'" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(capsys, "anticipate", "--model", model_path, "--data", short, "--sampler-map", mapping)
+    assert code == 2 and "the model has no label 'reach'" in err and len(err.strip().splitlines()) == 1
