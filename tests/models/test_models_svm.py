@@ -134,3 +134,17 @@ def test_svm_parameters_are_validated(svm_data):
         create("svm", solver="thunder").fit(train)
     with pytest.raises(HaraInputError, match="calibration_folds must be a whole number >= 2"):
         create("svm_proba", calibration_folds=1).fit(train)
+
+
+def test_the_kernel_product_gives_the_same_decisions_for_few_and_many_samples():
+    import hara.models.kernels as kernels
+
+    rng = np.random.default_rng(4)
+    expansion = kernels.KernelExpansion(rng.normal(size=(300, 20)), rng.normal(size=(300, 3)), rng.normal(size=3), 0.05)
+    x = rng.normal(size=(100, 20)).astype(np.float32)
+    few = np.concatenate([expansion(x[i:i + 8]) for i in range(0, 100, 8)])  # below kernels._FEW_SAMPLES
+    many = expansion(x)
+    assert 8 < kernels._FEW_SAMPLES < 100
+    np.testing.assert_allclose(few, many, rtol=1e-5, atol=1e-5)
+    exact = np.exp(-0.05 * ((x[:, None, :].astype(np.float64) - expansion.vectors[None]) ** 2).sum(-1))
+    np.testing.assert_allclose(many, exact @ expansion.weights + expansion.intercepts, rtol=1e-4, atol=1e-4)

@@ -20,6 +20,8 @@ FloatArray = NDArray[np.float64]
 
 #: Samples per block: bounds the kernel block to about BLOCK x support vectors x 4 bytes.
 BLOCK_SAMPLES = 1024
+#: Below this many samples the kernel product runs along the support vectors' rows.
+_FEW_SAMPLES = 64
 
 
 def squared_distances(x: npt.ArrayLike, v: npt.ArrayLike, *, v_norms: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
@@ -37,7 +39,9 @@ def squared_distances(x: npt.ArrayLike, v: npt.ArrayLike, *, v_norms: NDArray[np
     x_norms = np.einsum("ij,ij->i", x32, x32, dtype=np.float64)
     if v_norms is None:
         v_norms = np.einsum("ij,ij->i", v32, v32, dtype=np.float64)
-    out = x32 @ v32.T
+    # (V, D) @ (D, S), transposed back: with few samples (an anticipation step's) this runs the
+    # product along the stored rows of v, nearly twice as fast as x @ v.T on this machine.
+    out = (v32 @ np.ascontiguousarray(x32.T)).T if x32.shape[0] < _FEW_SAMPLES else x32 @ v32.T
     out *= -2.0
     out += x_norms.astype(np.float32)[:, None]
     out += v_norms.astype(np.float32)[None, :]
