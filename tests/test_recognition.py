@@ -75,8 +75,11 @@ def _grid(session: Recording) -> np.ndarray:
 
 #: How closely a model's scores of one sample repeat in another batch: exactly for models that
 #: score in float64 (trees, the linear test model), to float32 rounding for the SVM's kernel
-#: matrix product (BLAS takes another path for one row than for many).
-SCORE_TOLERANCE = {"hgb": 1e-9, "test_sequence_linear": 1e-9, "svm_nogaze": 1e-5}
+#: (BLAS takes another path for one row than for many). Its squared distances are
+#: |x|^2 + |v|^2 - 2 x.v in float32 with |x|^2 of several hundred (684 standardized features),
+#: so they carry absolute errors near 1e-4; a batch of 10 and a single row differed by 4.4e-5
+#: in a decision value of 3.0 (hypothesis found it; 1e-5 was too tight for float32).
+SCORE_TOLERANCE = {"hgb": 1e-9, "test_sequence_linear": 1e-9, "svm_nogaze": 2e-4}
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
