@@ -110,7 +110,7 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
 
 
 #: The data model: modules of the package root that every layer may use.
-BASE = {"", "errors", "geometry", "scene", "labels", "recording", "recording_file", "recording_checks",
+BASE = {"", "errors", "geometry", "scene", "labels", "recording", "recording_file", "recording_checks", "hdf5_files",
         "predictions", "timing", "yaml_file", "json_text", "atomic_files", "resources", "info", "quality",
         "scene_fit"}
 #: What each part may import besides itself (docs/architecture.md); cli and __main__ may import anything.

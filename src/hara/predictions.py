@@ -27,14 +27,14 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara import __version__
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
+from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
 from hara.labels import LabelVocabulary
 from hara.recording import Recording
-from hara.recording_checks import other_hara_file
+from hara.recording_checks import LIBRARY_ERRORS, other_hara_file
 
 FORMAT_NAME = "hara-predictions"
 FORMAT_VERSION = 1
-_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 #: What the scores mean: probabilities (rows sum to 1) or raw decision values.
 SCORE_KINDS: tuple[str, ...] = ("probability", "decision")
 #: Label id of an empty top-k slot (fewer candidates than k).
@@ -487,12 +487,12 @@ def read_predictions(path: str | Path) -> Predictions:
     if path.is_dir():
         raise HaraInputError(f"{path}: is a folder, not a predictions file.")
     with path.open("rb") as handle:
-        if handle.read(8) != _HDF5_SIGNATURE:
+        if handle.read(8) != HDF5_SIGNATURE:
             raise HaraInputError(f"{path}: not an HDF5 file (a hara predictions file is HDF5).")
     try:
-        root = h5py.File(path, "r")
-    except OSError as exc:
-        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({exc}).") from exc
+        root = open_hdf5(path, "r")
+    except LIBRARY_ERRORS as exc:
+        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({library_message(exc)}).") from exc
     with root:
         return _read_open_predictions(root, path)
 
@@ -533,7 +533,7 @@ def _read_open_predictions(root: h5py.File, path: Path) -> Predictions:
         message = str(exc)
         raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
     except (KeyError, ValueError, TypeError, OSError, RuntimeError) as exc:  # h5py: damaged metadata or heaps
-        raise HaraInputError(f"{path}: the predictions file is damaged ({exc}).") from exc
+        raise HaraInputError(f"{path}: the predictions file is damaged ({heap_damage(root) or library_message(exc)}).") from exc
 
 
 def _require(group: h5py.Group, names: tuple[str, ...], path: Path) -> dict[str, NDArray[Any]]:

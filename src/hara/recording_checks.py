@@ -22,7 +22,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -32,7 +31,8 @@ import h5py
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
+from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5, open_with_access
 from hara.json_text import parse_json
 
 FORMAT_NAME = "hara-recording"
@@ -53,7 +53,6 @@ def other_hara_file(path: Path, name: object, expected: str) -> str | None:
         return f"{path}: is {OTHER_FILES[text]}, not {OTHER_FILES.get(expected, expected)}."
     return None
 FORMAT_VERSION = 1
-HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 _REQUIRED_DATASETS = (
     "mocap/times_s",
@@ -281,10 +280,15 @@ def _check_times(times: NDArray[np.float64], name: str, path: Path, *, strictly_
         order = "strictly increasing" if strictly_increasing else "in time order (never decreasing)"
         raise HaraInputError(f"{path}: {name} must be {order}; row {row} is {times[row]!r} s after "
                              f"{times[row - 1]!r} s.")
-    first, last = float(times[0]), float(times[-1])
+    check_span(float(times[0]), float(times[-1]), f"{path}: {name}")
+
+
+def check_span(first: float, last: float, what: str) -> None:
+    """Refuse times from ``first`` to ``last`` (seconds from a recording's start) that reach past
+    :data:`MAX_SPAN_S`; ``what``, the subject of "spans", starts the message ("s.h5: mocap/times_s")."""
     if abs(first) > MAX_SPAN_S or last - first > MAX_SPAN_S:
         days = MAX_SPAN_S / 86400
-        raise HaraInputError(f"{path}: {name} spans {first:.6g} to {last:.6g} s; a recording spans at most "
+        raise HaraInputError(f"{what} spans {first:.6g} to {last:.6g} s; a recording spans at most "
                              f"{days:g} days from its start (a longer span is a damaged clock).")
 
 
@@ -372,7 +376,7 @@ def open_file(path: Path, *, mode: str = "r") -> h5py.File:
             raise HaraInputError(f"{path}: is {OTHER_FILES['hara-model']}, not a session recording.")
         raise HaraInputError(f"{path}: not an HDF5 file (a hara recording is HDF5).")
     try:
-        return h5py.File(path, mode)
+        return open_hdf5(path, mode)
     except LIBRARY_ERRORS as first:
         text = str(first).lower()
         if "truncated" in text:
@@ -381,8 +385,8 @@ def open_file(path: Path, *, mode: str = "r") -> h5py.File:
             try:  # a file whose SWMR writer died still carries the "open for writing" flag
                 return _open_swmr_reader(path)
             except LIBRARY_ERRORS as second:
-                raise HaraInputError(f"{path}: the recording is damaged ({_one_line(second)}).") from second
-        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({_one_line(first)}).") from first
+                raise HaraInputError(f"{path}: the recording is damaged ({library_message(second)}).") from second
+        raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({library_message(first)}).") from first
 
 
 #: How often a SWMR reader reads a piece of metadata whose checksum fails. HDF5's default of
@@ -397,8 +401,7 @@ def _open_swmr_reader(path: Path) -> h5py.File:
     library = _hdf5_library()
     if library is not None:
         library.H5Pset_metadata_read_attempts(access.id, SWMR_READ_ATTEMPTS)
-    file_id = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=access)
-    return h5py.File(file_id)
+    return open_with_access(path, access, h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ)
 
 
 @functools.cache
@@ -430,18 +433,15 @@ LIBRARY_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexE
 def reading(path: Path, *, mode: str = "r") -> Iterator[h5py.File]:
     """Open ``path`` and turn every error of the HDF5 library, opening, reading or closing, into
     one line; HaraInputError passes unchanged."""
+    root = None
     try:
         with open_file(path, mode=mode) as root:
             yield root
     except HaraInputError:
         raise
     except LIBRARY_ERRORS as exc:
-        raise HaraInputError(f"{path}: the recording is damaged ({_one_line(exc)}).") from exc
+        raise HaraInputError(f"{path}: the recording is damaged ({heap_damage(root) or library_message(exc)}).") from exc
 
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def check_layout(root: h5py.File, path: Path) -> int:

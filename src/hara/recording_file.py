@@ -27,6 +27,7 @@ from hara import __version__
 from hara import recording_checks as checks
 from hara.atomic_files import fsync_folder, remove_stale_copies
 from hara.errors import HaraInputError
+from hara.hdf5_files import open_hdf5
 from hara.labels import LabelVocabulary, Segments
 from hara.recording import GazeStream, Recording
 from hara.recording_checks import FORMAT_NAME, FORMAT_VERSION, HDF5_SIGNATURE
@@ -348,7 +349,7 @@ def _replace_atomically(path: Path, edit: Callable[[h5py.File], None], *, what: 
     try:
         shutil.copyfile(path, temporary)
         shutil.copymode(path, temporary)
-        with h5py.File(temporary, "r+") as root:
+        with open_hdf5(temporary, "r+") as root:
             edit(root)
         with temporary.open("rb+") as handle:
             os.fsync(handle.fileno())
@@ -517,7 +518,7 @@ def is_recording_file(path: str | Path) -> bool:
         with path.open("rb") as handle:
             if handle.read(8) != HDF5_SIGNATURE:
                 return False
-        with h5py.File(path, "r") as root:
+        with open_hdf5(path, "r") as root:
             name = root.attrs.get("format", "")
             return (name.decode(errors="replace") if isinstance(name, bytes) else name) == FORMAT_NAME
     except _LIBRARY_ERRORS:  # h5py raises all of these for damaged files

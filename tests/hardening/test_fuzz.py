@@ -1,8 +1,10 @@
 """Fuzzing every kind of file hara reads (issue 19, item 8).
 
 Hypothesis takes a small valid file of each kind -- a session (HDF5), a predictions file
-(HDF5), a labels CSV, a scene YAML, a Motive CSV, a pose table, a Pupil gaze export, a bag
-map and a model file -- and damages it: cut at a drawn offset, drawn bits flipped, a drawn
+(HDF5), a feature file (HDF5), a labels CSV, a scene YAML, a Motive CSV, a pose table, a Pupil
+gaze export, a bag map and a model file, and the input of every importer of the importer
+contract (tests/importers/test_import_contract.py: MCAP and ROS 1 bags, a Pupil Capture
+recording's gaze.pldata, XDF, ...) -- and damages it: cut at a drawn offset, drawn bits flipped, a drawn
 span overwritten with garbage; in text files a number replaced by NaN, inf or a huge value,
 or two lines swapped; in HDF5 files a dataset or attribute dropped or retyped, NaN, inf or
 huge values written into a dataset, or a dataset shuffled. For every case the library
@@ -22,11 +24,11 @@ A timer (SIGALRM) interrupts a case that runs past the limit in Python code; a h
 library cannot be interrupted, so ``faulthandler`` ends the whole run with every thread's
 traceback after ``BACKSTOP_S`` rather than let CI hang.
 
-Known bug, left out of the drawn damage until it is fixed: libhdf5 2.0.0 (h5py 3.16.0) loops
-for ever in ``H5HG__cache_heap_deserialize`` when a byte of a global heap collection (where
-variable-length strings, e.g. every text attribute, live) is damaged; see
-``test_known_hang_in_a_damaged_global_heap`` (strict xfail; remove the exclusion in
-``byte_damage`` when it passes).
+libhdf5 2.0.0 (h5py 3.16.0) loops for ever in ``H5HG__cache_heap_deserialize`` when a damaged
+byte of a global heap collection (where variable-length strings, e.g. every text attribute,
+live) makes an empty object; hara's reader checks each collection before libhdf5 decodes it
+(:mod:`hara.hdf5_files`), and ``test_a_damaged_global_heap_is_refused_not_looped_on`` makes
+the case the fuzz suite found.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from __future__ import annotations
 import faulthandler
 import os
 import re
+import shutil
 import signal
 import struct
 import subprocess
@@ -48,13 +51,14 @@ from typing import Any
 import h5py
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hara.data.datasets import Dataset, SessionInfo
 from hara.errors import HaraInputError
 from hara.features import SvmFeatures
-from hara.importers import import_pose_table, load_bag_map, read_motive_csv, read_pupil_gaze_csv
+from hara.features.store import SessionFeatures, compute_session_features, read_feature_file, write_feature_file
+from hara.importers import ImportResult, import_pose_table, load_bag_map, read_motive_csv, read_pupil_gaze_csv
 from hara.labels import LabelVocabulary, Segments, read_labels_csv, write_labels_csv
 from hara.models import Recognizer, create, load_model
 from hara.predictions import Predictions, Recognition, read_predictions, write_predictions
@@ -62,6 +66,9 @@ from hara.recording import Recording
 from hara.recording_file import read_recording, write_recording
 from hara.scene import Scene, load_scene
 from hara_testing import make_recording
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "importers"))
+from test_import_contract import IMPORTERS  # noqa: E402
 
 EXAMPLES = int(os.environ.get("HARA_FUZZ_EXAMPLES", "10"))
 CASE_LIMIT_S = 5.0
@@ -113,6 +120,19 @@ def _check_predictions(predictions: Predictions) -> None:
         assert np.all(np.isfinite(predictions.recognition.times_s))
 
 
+def _check_feature_file(sessions: list[SessionFeatures]) -> None:
+    for session in sessions:
+        times = session.times_s
+        assert np.all(np.isfinite(times)) and np.all(np.diff(times) > 0)
+        assert session.features.values.shape == (times.size, 684) and session.label_ids.shape == times.shape
+        assert np.isfinite(session.features.values).all()
+
+
+def _check_import(result: ImportResult) -> None:
+    _check_recording(result.recording)
+    assert len(result.recording) > 0
+
+
 READERS: dict[str, tuple[Callable[[Path], Any], Callable[[Any], None]]] = {
     "session": (read_recording, _check_recording),
     "predictions": (read_predictions, _check_predictions),
@@ -123,19 +143,25 @@ READERS: dict[str, tuple[Callable[[Path], Any], Callable[[Any], None]]] = {
     "pupil": (read_pupil_gaze_csv, lambda gaze: None if np.all(np.isfinite(gaze.timestamps_s)) else pytest.fail("NaN")),
     "bag map": (load_bag_map, lambda bag_map: None),
     "model": (load_model, lambda model: None if isinstance(model, Recognizer) else pytest.fail("not a model")),
+    "features": (read_feature_file, _check_feature_file),
 }
 
 
 def _read(kind: str, path: Path) -> None:
     """Read ``path`` as ``kind``; a valid result passes its checks, a refusal is one line, within the limit."""
     read, check = READERS[kind]
+    _run_case(kind, lambda: read(path), check)
+
+
+def _run_case(kind: str, call: Callable[[], Any], check: Callable[[Any], None]) -> None:
+    """``call()``: its result passes ``check`` or it raises HaraInputError of one line, within the limit."""
     COUNTS[kind, "cases"] += 1
     previous = signal.signal(signal.SIGALRM, _on_alarm)
     signal.setitimer(signal.ITIMER_REAL, CASE_LIMIT_S)
     faulthandler.dump_traceback_later(BACKSTOP_S, exit=True)
     started = time.perf_counter()
     try:
-        result = read(path)
+        result = call()
     except HaraInputError as exc:
         message = str(exc)
         assert message.strip() and "\n" not in message, f"not one line: {message!r}"
@@ -153,7 +179,7 @@ def _read(kind: str, path: Path) -> None:
 @pytest.fixture(scope="module", autouse=True)
 def _print_counts() -> Iterator[None]:
     yield
-    for kind in READERS:
+    for kind in dict.fromkeys(kind for kind, _ in COUNTS):
         if COUNTS[kind, "cases"]:
             print(f"\nfuzz {kind}: {COUNTS[kind, 'cases']} cases, {COUNTS[kind, 'refused']} refused in one line, "
                   f"{COUNTS[kind, 'valid']} valid results")
@@ -175,7 +201,7 @@ def valid(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     paths = {kind: folder / name for kind, name in [
         ("session", "s.h5"), ("predictions", "p.h5"), ("labels", "l.csv"), ("scene", "scene.yaml"),
         ("motive", "take.csv"), ("table", "poses.csv"), ("pupil", "gaze_positions.csv"), ("bag map", "map.yaml"),
-        ("model", "m.hara-model")]}
+        ("model", "m.hara-model"), ("features", "f.h5")]}
     recording = make_recording(36)
     write_recording(paths["session"], recording)
     times = np.arange(6) / 10.0
@@ -202,6 +228,7 @@ def valid(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     paths["pupil"].write_text("\n".join([header, *gaze_rows]) + "\n")
     paths["bag map"].write_text(BAG_MAP)
     _tiny_model(paths["model"])
+    write_feature_file(paths["features"], [compute_session_features(paths["session"], rate_hz=20.0)], rate_hz=20.0)
     for kind, path in paths.items():  # every valid file reads as valid
         _read(kind, path)
         COUNTS[kind, "cases"] -= 1
@@ -221,13 +248,6 @@ def global_heaps(data: bytes) -> list[tuple[int, int]]:
     return spans
 
 
-def _in_known_hang(data: bytes, changed: list[int]) -> bool:
-    return any(start <= at < end for start, end in global_heaps(data) for at in changed) if data[:4] == HDF5 else False
-
-
-HDF5 = b"\x89HDF"
-
-
 @st.composite
 def byte_damage(draw: st.DrawFn, data: bytes) -> bytes:
     """``data`` cut at a drawn offset, with drawn bits flipped, or with a drawn span of garbage."""
@@ -238,13 +258,11 @@ def byte_damage(draw: st.DrawFn, data: bytes) -> bytes:
     damaged = bytearray(data)
     if how == "flip":
         flips = draw(st.lists(st.tuples(st.integers(0, size - 1), st.integers(0, 7)), min_size=1, max_size=8))
-        assume(not _in_known_hang(data, [at for at, _ in flips]))
         for at, bit in flips:
             damaged[at] ^= 1 << bit
         return bytes(damaged)
     start = draw(st.integers(0, size - 1))
     garbage = draw(st.binary(min_size=1, max_size=64))
-    assume(not _in_known_hang(data, list(range(start, min(start + len(garbage), size)))))
     damaged[start:start + len(garbage)] = garbage
     return bytes(damaged)
 
@@ -274,6 +292,11 @@ def text_damage(draw: st.DrawFn, data: bytes) -> bytes:
 
 
 # -- damage of HDF5 structure ------------------------------------------------------------------------------------
+
+#: Kinds whose files are binary (damaged as bytes only); the others are text.
+BINARY_KINDS = ("session", "predictions", "model", "features")
+BINARY_IMPORTS = ("pupil-raw", "rosbag-mcap", "rosbag-ros1", "xdf")
+
 
 def _members(path: Path) -> tuple[list[str], list[tuple[str, str]]]:
     """The datasets and the (object, attribute) pairs of an HDF5 file, in a fixed order."""
@@ -365,11 +388,11 @@ def cases(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_damaged_bytes_are_read_or_refused_in_one_line(kind, data, valid, cases):
     source = valid[kind]
     original = source.read_bytes()
-    strategy = byte_damage(original) if kind in ("session", "predictions", "model") else text_damage(original)
+    strategy = byte_damage(original) if kind in BINARY_KINDS else text_damage(original)
     _read(kind, _write(cases, source.name, data.draw(strategy, label="damaged bytes")))
 
 
-@pytest.mark.parametrize("kind", ["session", "predictions"])
+@pytest.mark.parametrize("kind", ["session", "predictions", "features"])
 @FUZZ
 @given(data=st.data())
 def test_damaged_hdf5_structure_is_read_or_refused_in_one_line(kind, data, valid, cases):
@@ -381,22 +404,68 @@ def test_damaged_hdf5_structure_is_read_or_refused_in_one_line(kind, data, valid
     _read(kind, path)
 
 
-@pytest.mark.xfail(strict=True, reason="libhdf5 2.0.0 loops for ever in H5HG__cache_heap_deserialize on a damaged "
-                                      "global heap collection; hara cannot interrupt it")
-def test_known_hang_in_a_damaged_global_heap(valid, cases):
-    data = bytearray(valid["predictions"].read_bytes())
+@pytest.fixture(scope="module")
+def valid_imports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One small valid input of each importer of the importer contract, each in a folder of its own."""
+    folder = tmp_path_factory.mktemp("imports")
+    inputs = {}
+    for name, case in IMPORTERS.items():
+        (folder / name).mkdir()
+        inputs[name] = case.make(folder / name)
+        _check_import(case.run(inputs[name]))
+    return inputs
+
+
+@pytest.mark.parametrize("name", list(IMPORTERS))
+@FUZZ
+@given(data=st.data())
+def test_damaged_imports_are_imported_or_refused_in_one_line(name, data, valid_imports, cases):
+    case, source = IMPORTERS[name], valid_imports[name]
+    folder = cases / f"import-{name}"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(source.parent, folder)
+    copied = folder / source.name
+    damaged = case.damaged(copied)
+    original = damaged.read_bytes()
+    strategy = byte_damage(original) if name in BINARY_IMPORTS else text_damage(original)
+    damaged.write_bytes(data.draw(strategy, label="damaged bytes"))
+    _run_case(f"import {name}", lambda: case.run(copied), _check_import)
+
+
+def _damaged_heap(valid: Path, cases: Path, name: str) -> Path:
+    """``valid`` with the size of the last object of its first global heap collection turned
+    from 2 to 258 bytes (as a fuzz case found): libhdf5's walk then lands on empty free space."""
+    data = bytearray(valid.read_bytes())
     (start, _), *_ = global_heaps(bytes(data))
     at, last = start + 16, start + 16  # walk the heap objects (index u16, refs u16, reserved u32, size u64, data)
     while struct.unpack_from("<H", data, at)[0] != 0:
         last, at = at, at + 16 + -(-struct.unpack_from("<Q", data, at + 8)[0] // 8) * 8
-    data[last + 9] ^= 1  # the size of the last object ("{}" of metadata_json): 2 -> 258, as a fuzz case found
-    path = _write(cases, "hang.h5", bytes(data))
+    data[last + 9] ^= 1
+    return _write(cases, name, bytes(data))
+
+
+def test_a_damaged_global_heap_is_refused_not_looped_on(valid, cases):
+    path = _damaged_heap(valid["predictions"], cases, "hang.h5")
     code = ("import sys\nfrom hara.errors import HaraInputError\nfrom hara.predictions import read_predictions\n"
-            "try:\n    read_predictions(sys.argv[1])\nexcept HaraInputError:\n    pass\n")
-    try:
-        subprocess.run([sys.executable, "-c", code, str(path)], timeout=10, check=True)
+            "try:\n    read_predictions(sys.argv[1])\nexcept HaraInputError as exc:\n    print(exc)\n")
+    try:  # in a subprocess: were the check to fail, libhdf5's loop could not be interrupted here
+        shown = subprocess.run([sys.executable, "-c", code, str(path)], timeout=60, check=True,
+                               capture_output=True, text=True).stdout
     except subprocess.TimeoutExpired:
         pytest.fail("read_predictions hung on a damaged global heap")
+    assert shown == (f"{path}: the predictions file is damaged (its global heap collection at byte 2048 has an empty "
+                     f"object at byte 2616 (libhdf5 would loop on it for ever)).\n")
+
+
+def test_a_global_heap_running_past_its_end_is_refused(valid, cases):
+    data = bytearray(valid["session"].read_bytes())
+    (start, end), *_ = global_heaps(bytes(data))
+    struct.pack_into("<Q", data, start + 16 + 8, end - start)  # the first object as long as the collection
+    path = _write(cases, "long.h5", bytes(data))
+    with pytest.raises(HaraInputError, match=rf"long.h5: the recording is damaged \(its global heap collection at byte "
+                                             rf"{start} has object 1 at byte {start + 16}, {end - start} bytes long, "
+                                             r"running past the collection's end\)\.$"):
+        read_recording(path)
 
 
 def test_a_damaged_symbol_table_of_a_predictions_file_is_refused(valid, cases):

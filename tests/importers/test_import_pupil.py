@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -256,3 +257,14 @@ def test_malformed_exports_are_refused_with_the_line(tmp_path):
         read_pupil_gaze_csv(folder)
     with pytest.raises(HaraInputError, match=r"no gaze_positions.csv in this folder"):
         read_pupil_gaze_csv(tmp_path)
+
+
+def test_a_world_index_too_large_for_an_integer_reads_as_none(tmp_path):
+    rows = [f"{100.0 + k / 200},{index},0.9,0.5,0.5,x,0,0,500,10,0,-20,0,0,1,,,,,," for k, index in
+            enumerate(["3", "1e308", "nan", "-1e30"])]
+    path = tmp_path / "gaze_positions.csv"
+    path.write_text("\n".join([HEADER, *rows]) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "invalid value encountered in cast"
+        gaze = read_pupil_gaze_csv(path)
+    assert gaze.world_index.tolist() == [3, -1, -1, -1]

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from io_test_files import random_quaternions, write_motive_csv
+from test_import_rosbag import BAG_MAP
 
 from hara.errors import HaraInputError
 from hara.exporters import export_session, write_ros2_bag
@@ -172,6 +173,21 @@ def test_table_refusals(tmp_path):
     (tmp_path / "l.csv").write_bytes(b"\xff\xfe\x00bad")
     with pytest.raises(HaraInputError, match=r"l.csv: not a text CSV file"):
         import_pose_table(tmp_path / "l.csv", scene=SCENE)
+    with pytest.raises(HaraInputError, match=r"m.csv: the time axis spans 0 to 1e\+12 s; a recording spans at most 7 "
+                                             r"days from its start \(a longer span is a damaged clock\)\.$"):
+        import_pose_table(table("m.csv", good + "1e12,cup,0,0,0,0,0,0,1\n"), scene=SCENE)
+
+
+def test_a_bag_whose_times_span_more_than_a_week_is_refused(tmp_path):
+    recording = make_recording(4, seed=9)
+    times = recording.times_s.copy()
+    times[-1] = 8 * 86400.0  # a damaged clock: the last message eight days after the first
+    late = Recording(recording.scene, times, recording.object_poses, recording.joint_poses)
+    bag = write_ros2_bag(late, tmp_path / "late.mcap", storage="mcap")
+    (tmp_path / "map.yaml").write_text(BAG_MAP)
+    with pytest.raises(HaraInputError, match=r"late.mcap: the mapped messages' time axis spans 0 to 691200 s; a recording "
+                                             r"spans at most 7 days"):
+        import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
 
 
 def test_label_table_refusals(tmp_path):

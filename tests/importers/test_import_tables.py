@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -10,7 +12,7 @@ from io_test_files import random_quaternions
 
 from hara.errors import HaraInputError
 from hara.importers import import_pose_table
-from hara.importers.bodies import convert_up_axis
+from hara.importers.bodies import convert_up_axis, normalize_quaternions
 from hara.scene import parse_scene
 
 SCENE = parse_scene({"name": "lab", "objects": {3: {"name": "cup", "size": [0.08, 0.08, 0.1]},
@@ -117,3 +119,11 @@ def test_malformed_tables_name_the_file_and_line(tmp_path, poses):
     (tmp_path / "noqw.csv").write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
     with pytest.raises(HaraInputError, match=r"noqw.csv, line 1: a long table needs .*'qw' is missing"):
         import_pose_table(tmp_path / "noqw.csv", scene=SCENE)
+
+
+def test_a_quaternion_whose_norm_overflows_is_untracked_not_zero():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "overflow encountered in multiply"
+        unit, deviation = normalize_quaternions([[1e308, 0.0, 0.0, 1e308], [0.0, 0.0, 0.0, 2.0]])
+    assert np.isnan(unit[0]).all() and unit[1].tolist() == [0.0, 0.0, 0.0, 1.0]
+    assert deviation == 1.0

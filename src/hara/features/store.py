@@ -40,12 +40,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hara import __version__
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
 from hara.features.frames import check_rate, uniform_sample_count, uniform_sample_times
 from hara.features.schema import FEATURE_VERSION, svm_schema
 from hara.features.svm import SvmFeatures, svm_features
+from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
 from hara.labels import LabelVocabulary
-from hara.recording_checks import other_hara_file
+from hara.recording_checks import LIBRARY_ERRORS, other_hara_file
 from hara.recording_file import read_recording
 from hara.resources import check_memory
 
@@ -304,37 +305,95 @@ def read_feature_file(path: str | Path) -> list[SessionFeatures]:
     Raises
     ------
     HaraInputError
-        When the file is missing, not a feature file, of another format version, or was
-        made with another :data:`FEATURE_VERSION`.
+        When the file is missing, not a feature file, of another format version, made with
+        another :data:`FEATURE_VERSION`, damaged, or holds datasets of the wrong kind or length.
     """
     path = Path(path)
     if not path.is_file():
         raise HaraInputError(f"{path}: no such file.")
+    with path.open("rb") as handle:
+        if handle.read(8) != HDF5_SIGNATURE:
+            raise HaraInputError(f"{path}: not an HDF5 file (a hara feature file is HDF5).")
+    root = None
     try:
-        root = h5py.File(path, "r")
-    except OSError as exc:
-        raise HaraInputError(f"{path}: not an HDF5 feature file ({exc}).") from exc
-    with root:
-        if root.attrs.get("format") != FILE_FORMAT:
-            other = other_hara_file(path, root.attrs.get("format"), FILE_FORMAT)
-            raise HaraInputError(other or f"{path}: an HDF5 file, but not a hara feature file.")
-        if int(root.attrs.get("format_version", -1)) != FILE_FORMAT_VERSION:
-            raise HaraInputError(f"{path}: feature file format version {root.attrs.get('format_version')} "
-                                 f"is not supported; this hara reads version {FILE_FORMAT_VERSION}.")
-        if root.attrs.get("feature_version") != FEATURE_VERSION:
-            raise HaraInputError(f"{path}: made with features {root.attrs.get('feature_version')!r}; this hara "
-                                 f"computes {FEATURE_VERSION!r}. Run `hara features` again.")
-        sessions = []
-        for name, group in root.get("sessions", {}).items():
-            sessions.append(SessionFeatures(
-                name=name,
-                source=str(group.attrs["source"]),
-                features=_features(group["times_s"][:], group["svm684"][:], group["svm684_valid"][:],
-                                   group["primaries"][:], group["references"][:]),
-                label_ids=group["label_ids"][:].astype(np.int64),
-                vocabulary=LabelVocabulary(tuple(json.loads(group.attrs["label_names"])),
-                                           str(group.attrs["background"])),
-                labeled=bool(group.attrs["labeled"]),
-            ))
+        with open_hdf5(path, "r") as root:
+            return _read_open_feature_file(root, path)
+    except HaraInputError as exc:
+        message = str(exc)
+        raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
+    except LIBRARY_ERRORS as exc:
+        raise HaraInputError(f"{path}: the feature file is damaged ({heap_damage(root) or library_message(exc)}).") from exc
+
+
+def _read_open_feature_file(root: h5py.File, path: Path) -> list[SessionFeatures]:
+    if _attribute_text(root, "format", path) != FILE_FORMAT:
+        other = other_hara_file(path, root.attrs.get("format"), FILE_FORMAT)
+        raise HaraInputError(other or f"{path}: an HDF5 file, but not a hara feature file.")
+    version = root.attrs.get("format_version", -1)
+    if not isinstance(version, (int, np.integer)) or int(version) != FILE_FORMAT_VERSION:
+        raise HaraInputError(f"{path}: feature file format version {version!r} "
+                             f"is not supported; this hara reads version {FILE_FORMAT_VERSION}.")
+    if _attribute_text(root, "feature_version", path) != FEATURE_VERSION:
+        raise HaraInputError(f"{path}: made with features {root.attrs.get('feature_version')!r}; this hara "
+                             f"computes {FEATURE_VERSION!r}. Run `hara features` again.")
+    sessions_group = root.get("sessions")
+    if not isinstance(sessions_group, h5py.Group):
+        raise HaraInputError(f"{path}: holds no /sessions group.")
+    sessions = []
+    for name, group in sessions_group.items():
+        if not isinstance(group, h5py.Group):
+            raise HaraInputError(f"{path}: /sessions/{name} is not a group.")
+        sessions.append(_read_session(group, path))
     return sessions
+
+
+def _read_session(group: h5py.Group, path: Path) -> SessionFeatures:
+    where = f"{path}: {group.name}"
+    data = {}
+    for name, kinds, ndim in _STORED:
+        item = group.get(name)
+        if not isinstance(item, h5py.Dataset):
+            raise HaraInputError(f"{where}/{name} is missing.")
+        if item.dtype.kind not in kinds or item.ndim != ndim:
+            raise HaraInputError(f"{where}/{name} is {item.ndim}-D of dtype {item.dtype}; a feature file stores "
+                                 f"it {ndim}-D of kind {kinds!r}.")
+        check_memory(item.size * item.dtype.itemsize, what=f"{where}/{name} of shape {item.shape}",
+                     advice="check that the file is whole")
+        data[name] = item[()]
+    times = data["times_s"].astype(np.float64)
+    if not np.isfinite(times).all() or (times.size > 1 and not (np.diff(times) > 0).all()):
+        raise HaraInputError(f"{where}/times_s is not finite and strictly increasing.")
+    if not np.isfinite(data["svm684"]).all():
+        raise HaraInputError(f"{where}/svm684 holds NaN or infinite values (features are finite, 0 where missing).")
+    names = json.loads(_attribute_text(group, "label_names", path))
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise HaraInputError(f"{where}: its label_names attribute is not a list of label names.")
+    vocabulary = LabelVocabulary(tuple(names), _attribute_text(group, "background", path))
+    label_ids = data["label_ids"].astype(np.int64)
+    if label_ids.shape != times.shape or ((label_ids < 0) | (label_ids >= len(vocabulary))).any():
+        raise HaraInputError(f"{where}/label_ids needs one id per sample (of {times.size}), each below "
+                             f"{len(vocabulary)}.")
+    return SessionFeatures(
+        name=group.name.rsplit("/", 1)[-1],
+        source=_attribute_text(group, "source", path),
+        features=_features(times, data["svm684"], data["svm684_valid"].astype(bool), data["primaries"],
+                           data["references"]),
+        label_ids=label_ids,
+        vocabulary=vocabulary,
+        labeled=bool(group.attrs.get("labeled", True)),
+    )
+
+
+#: The datasets of a session in a feature file: name, dtype kinds, dimensions.
+_STORED = (("times_s", "f", 1), ("label_ids", "iu", 1), ("primaries", "iu", 2), ("references", "iu", 3),
+           ("svm684", "f", 2), ("svm684_valid", "b", 2))
+
+
+def _attribute_text(node: h5py.Group, name: str, path: Path) -> str:
+    value = node.attrs.get(name, "")
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if not isinstance(value, str):
+        raise HaraInputError(f"{path}: {node.name}: its {name!r} attribute is not text.")
+    return value
 

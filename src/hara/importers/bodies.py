@@ -170,10 +170,10 @@ def guess_length_unit(positions: npt.ArrayLike) -> str:
 def normalize_quaternions(quaternions: npt.ArrayLike) -> tuple[NDArray[np.float64], float]:
     """Unit quaternions and the largest deviation of an input norm from 1 (NaN rows stay NaN)."""
     values = np.asarray(quaternions, dtype=np.float64)
-    norms = np.linalg.norm(values, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # a damaged 1e308 overflows the norm
+        norms = np.linalg.norm(values, axis=-1, keepdims=True)
         unit = values / norms
-    unit[~np.isfinite(unit).all(axis=-1) | (norms[..., 0] < 1e-9)] = np.nan
+    unit[~np.isfinite(unit).all(axis=-1) | ~np.isfinite(norms[..., 0]) | (norms[..., 0] < 1e-9)] = np.nan
     finite = norms[np.isfinite(norms) & (norms > 1e-9)]
     deviation = float(np.max(np.abs(finite - 1.0))) if finite.size else 0.0
     return unit, deviation

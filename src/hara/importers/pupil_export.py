@@ -181,7 +181,7 @@ def read_pupil_gaze_csv(path: str | Path) -> PupilGaze:
         eye_centers_mm=centers[order],
         gaze_normals=normals[order],
         norm_pos=vector("norm_pos", "xy")[order],
-        world_index=np.where(np.isfinite(world), world, -1).astype(np.int64)[order],
+        world_index=np.where(np.isfinite(world) & (np.abs(world) < 2**62), world, -1).astype(np.int64)[order],
         reordered=reordered,
     )
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
 from hara.importers.bodies import (
     UNIT_SCALES_M,
     UNIT_WORDS,
@@ -55,6 +55,8 @@ from hara.importers.bodies import (
 )
 from hara.importers.report import Assumption, ImportReport, ImportResult, gap_note
 from hara.recording import Recording
+from hara.recording_checks import check_span
+from hara.resources import check_memory
 from hara.scene import Scene
 from hara.timing import poses_at_times
 from hara.yaml_file import line_of, read_yaml
@@ -280,7 +282,7 @@ class _Track:
 
 
 def _open_reader(path: Path) -> Any:
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     if not path.exists():
@@ -288,27 +290,30 @@ def _open_reader(path: Path) -> Any:
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
-    except (AnyReaderError, *_DAMAGED_BAG_ERRORS) as exc:
-        raise HaraInputError(f"{path}: not a readable ROS bag ({_one_line(exc)}).") from exc
+    except _bag_errors() as exc:
+        raise HaraInputError(f"{path}: not a readable ROS bag ({library_message(exc)}).") from exc
     return reader
 
 
-#: What rosbags raises for a damaged bag beside its own AnyReaderError: an MCAP cut after its magic
+#: What rosbags raises for a damaged bag beside its own reader errors: an MCAP cut after its magic
 #: (TypeError from ord() of nothing), a truncated record (struct.error, EOFError, IndexError), a
-#: broken metadata.yaml (KeyError, ValueError), ...
-_DAMAGED_BAG_ERRORS = (OSError, ValueError, KeyError, TypeError, IndexError, EOFError, struct.error)
+#: broken metadata.yaml (KeyError, ValueError), a garbled record length (OverflowError), ...
+_DAMAGED_BAG_ERRORS = (OSError, ValueError, KeyError, TypeError, IndexError, EOFError, struct.error, OverflowError,
+                       MemoryError)
 
 
-def _one_line(exc: BaseException) -> str:
-    """A library's message on one line (a YAML error spans several), at most 300 characters."""
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 300 else text[:297] + "..."
+def _bag_errors() -> tuple[type[BaseException], ...]:
+    """Every error rosbags raises for a damaged bag (its modules are imported only when a bag is read)."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+    from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+
+    return (AnyReaderError, Ros1ReaderError, Ros2ReaderError, *_DAMAGED_BAG_ERRORS)
+
 
 
 def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], list[str], list[str]]:
     """The mapped tracks of a bag (raw samples), what was dropped, and notes."""
-    from rosbags.highlevel import AnyReaderError
-
     path = Path(path)
     reader = _open_reader(path)
     tracks: dict[tuple[str, str], _Track] = {}
@@ -376,8 +381,8 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
                 if (spec.topic, child) not in tracks:
                     raise HaraInputError(f"{bag_map.source}, line {spec.line}: no transform {bag_map.world_frame} -> "
                                          f"{child} on {spec.topic!r} in {path}.")
-    except (AnyReaderError, *_DAMAGED_BAG_ERRORS) as exc:
-        raise HaraInputError(f"{path}: a message cannot be decoded ({_one_line(exc)}).") from exc
+    except _bag_errors() as exc:
+        raise HaraInputError(f"{path}: a message cannot be decoded ({library_message(exc)}).") from exc
     finally:
         reader.close()
     if unstamped:
@@ -487,7 +492,11 @@ def import_rosbag(
     assumptions.append(Assumption("frame rate", f"{rate:.6g} Hz", how, "--rate or rate_hz:", guessed=how != "given"
                                   and not bag_map.rate_hz))
     end = max(float(relative[id(t)].max()) for t in moving)
-    frame_times = np.arange(int(np.floor(end * rate + 1e-3)) + 1) / rate
+    check_span(0.0, end, f"{path}: the mapped messages' time axis")
+    frames = int(np.floor(end * rate + 1e-3)) + 1
+    check_memory(frames * len(tracks) * 7 * 8 * 3, what=f"{path}: {frames} frames at {rate:g} Hz of {len(tracks)} "
+                 "bodies", advice="give a lower --rate")
+    frame_times = np.arange(frames) / rate
     max_gap = bag_map.max_gap_s or 2.5 / rate
     assumptions.append(Assumption("resampling", f"onto {frame_times.size} frames; linear/slerp across gaps up to "
                                   f"{1000 * max_gap:.0f} ms", "the default" if bag_map.max_gap_s is None else

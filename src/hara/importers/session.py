@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
 from hara.recording import Recording
+from hara.recording_checks import check_span
 from hara.recording_file import write_recording
 
 
@@ -35,6 +36,8 @@ def check_frame_times(times_s: npt.ArrayLike, *, source: str, first_line: int = 
         raise HaraInputError(
             f"{source}{where}: frame times must increase; {times[index]:.6f} s follows {times[index - 1]:.6f} s."
         )
+    if times.size:
+        check_span(0.0, float(times[-1] - times[0]), f"{source}: the time axis")
     return times
 
 

@@ -29,15 +29,17 @@ from __future__ import annotations
 import dataclasses
 import logging
 import struct
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
 from hara.geometry import transform_points
 from hara.importers.bodies import BodyMapping, PoseTracks, SourceBody, convert_up_axis, map_bodies
 from hara.importers.lsl_channels import (
@@ -131,6 +133,14 @@ class _PyxdfWarnings(logging.Handler):
             self.messages.append(message)
 
 
+#: What pyxdf raises for a damaged file: cut-off or garbled chunks (struct, EOF, index and value
+#: errors), a header or footer that is not XML (ParseError), a bad gzip stream (zlib.error), a
+#: chunk length too large to hold (MemoryError, OverflowError).
+PYXDF_ERRORS = (OSError, ValueError, KeyError, IndexError, EOFError, RuntimeError, TypeError, AttributeError,
+                struct.error, ElementTree.ParseError, zlib.error, MemoryError, OverflowError)
+
+
+
 def _load(source: Path) -> tuple[list[dict[str, Any]], tuple[str, ...]]:
     import pyxdf
 
@@ -141,8 +151,8 @@ def _load(source: Path) -> tuple[list[dict[str, Any]], tuple[str, ...]]:
     try:
         loaded, _ = pyxdf.load_xdf(str(source), synchronize_clocks=True, dejitter_timestamps=False,
                                    handle_clock_resets=True)
-    except (OSError, ValueError, KeyError, IndexError, EOFError, RuntimeError, struct.error) as error:
-        raise HaraInputError(f"{source}: pyxdf cannot read this XDF file ({error}).") from error
+    except PYXDF_ERRORS as error:
+        raise HaraInputError(f"{source}: pyxdf cannot read this XDF file ({library_message(error)}).") from error
     finally:
         logger.removeHandler(collected)
         logger.propagate = propagate
