@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from hara import __version__
 from hara.errors import HaraInputError, library_message
 from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
+from hara.json_text import parse_json
 from hara.labels import LabelVocabulary
 from hara.recording import Recording
 from hara.recording_checks import LIBRARY_ERRORS, other_hara_file
@@ -512,7 +513,7 @@ def _read_open_predictions(root: h5py.File, path: Path) -> Predictions:
             raise HaraInputError(
                 f"{path}: predictions format version {version} is not supported; this hara reads version {FORMAT_VERSION}."
             )
-        names = json.loads(_text(root.attrs["vocabulary"]))
+        names = _json_attribute(root, "vocabulary", None, list, path)
         vocabulary = LabelVocabulary(tuple(str(n) for n in names), _text(root.attrs["background"]))
         recognition = _read_recognition(root, path)
         anticipation, object_names, joint_names = _read_anticipation(root, path)
@@ -527,13 +528,24 @@ def _read_open_predictions(root: h5py.File, path: Path) -> Predictions:
             joint_names=joint_names,
             score_kind=_text(root.attrs.get("score_kind", "probability")),
             session=_text(root.attrs.get("session", "")),
-            metadata={str(k): str(v) for k, v in json.loads(_text(root.attrs.get("metadata_json", "{}"))).items()},
+            metadata={str(k): str(v) for k, v in _json_attribute(root, "metadata_json", "{}", dict, path).items()},
         )
     except HaraInputError as exc:
         message = str(exc)
         raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
     except (KeyError, ValueError, TypeError, OSError, RuntimeError) as exc:  # h5py: damaged metadata or heaps
         raise HaraInputError(f"{path}: the predictions file is damaged ({heap_damage(root) or library_message(exc)}).") from exc
+
+
+def _json_attribute(node: h5py.Group, name: str, default: str | None, kind: type, path: Path) -> Any:
+    """The JSON list or object in a text attribute (``default`` where it is absent; None: required)."""
+    where = f"{path}: the attribute {name!r} of {node.name}"
+    if default is None and name not in node.attrs:
+        raise HaraInputError(f"{where} is missing.")
+    value = parse_json(_text(node.attrs.get(name, default)), source=where)
+    if not isinstance(value, kind):
+        raise HaraInputError(f"{where} is not a JSON {'object' if kind is dict else 'list'}.")
+    return value
 
 
 def _require(group: h5py.Group, names: tuple[str, ...], path: Path) -> dict[str, NDArray[Any]]:
@@ -557,8 +569,8 @@ def _read_anticipation(root: h5py.File, path: Path) -> tuple[AnticipationSeries 
         return None, (), ()
     group = root["anticipation"]
     data = _require(group, _ANTICIPATION_DATASETS, path)
-    object_names = tuple(str(n) for n in json.loads(_text(group.attrs.get("object_names", "[]"))))
-    joint_names = tuple(str(n) for n in json.loads(_text(group.attrs.get("joint_names", "[]"))))
+    object_names = tuple(str(n) for n in _json_attribute(group, "object_names", "[]", list, path))
+    joint_names = tuple(str(n) for n in _json_attribute(group, "joint_names", "[]", list, path))
     anticipation = AnticipationSeries(
         times_s=data["times_s"],
         step_times_s=data["step_times_s"],

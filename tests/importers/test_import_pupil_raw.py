@@ -133,6 +133,25 @@ def test_malformed_pldata_is_refused(tmp_path):
         read_pldata(folder / "gaze.pldata")
 
 
+@pytest.mark.parametrize(("change", "message"), [
+    ({"base_data": [{"id": 3, "topic": "pupil.3.3d"}]}, r"its base datum names eye 3; Pupil's eyes are 0 and 1"),
+    ({"confidence": [0.8]}, r"float\(\) argument must be"),
+    ({"eye_center_3d": ["x", 9.0, -21.0]}, r"could not convert string to float"),
+])
+def test_a_damaged_gaze_datum_is_refused_with_its_number(tmp_path, change, message):
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    (folder / "info.player.json").write_text(json.dumps({"start_time_synced_s": 50.0,
+                                                         "start_time_system_s": 1_700_000_000.0}))
+    monocular = {"topic": "gaze.3d.1.", "timestamp": 50.51, "confidence": 0.8, "norm_pos": [0.4, 0.6],
+                 "gaze_point_3d": [0.0, 0.0, 500.0], "eye_center_3d": [-31.0, 9.0, -21.0],
+                 "gaze_normal_3d": [0.0, 0.0, 1.0], "base_data": [{"id": 1, "topic": "pupil.1.3d"}]}
+    _write_pldata(folder / "gaze.pldata", [("gaze.3d.1.", monocular), ("gaze.3d.1.", {**monocular, **change})])
+    with pytest.raises(HaraInputError, match=r"gaze.pldata: gaze datum 1 is not gaze data as Pupil Capture writes it "
+                                             r"\(.*" + message):
+        read_recording_gaze(folder)
+
+
 def test_recording_with_only_2d_gaze_and_no_calibration_is_refused(tmp_path):
     folder = real(*VEDB)
     copy = tmp_path / "rec"

@@ -132,6 +132,22 @@ def test_reader_names_the_file_and_the_problem(tmp_path, predictions):
         read_predictions(empty)
 
 
+
+@pytest.mark.parametrize(("name", "text", "message"), [
+    ("metadata_json", "3", r"the attribute 'metadata_json' of / is not a JSON object\.$"),
+    ("vocabulary", '{"a": 1}', r"the attribute 'vocabulary' of / is not a JSON list\.$"),
+    ("metadata_json", "[" * 100 + "]" * 100, r"the attribute 'metadata_json' of / nests deeper than 64 levels\.$"),
+    ("vocabulary", "[null", r"the attribute 'vocabulary' of / is not JSON \("),
+])
+def test_json_attributes_of_the_wrong_kind_are_refused(tmp_path, predictions, name, text, message):
+    path = tmp_path / "p.h5"
+    write_predictions(path, predictions)
+    with h5py.File(path, "r+") as root:
+        root.attrs[name] = text
+    with pytest.raises(HaraInputError, match=r"p\.h5: " + message):
+        read_predictions(path)
+
+
 def test_recognition_validation():
     with pytest.raises(HaraInputError, match=r"scores must have shape \(3, L\)"):
         Recognition(np.arange(3.0), np.zeros((2, 8)), np.zeros(3, dtype=int))

@@ -45,6 +45,7 @@ from hara.features.frames import check_rate, uniform_sample_count, uniform_sampl
 from hara.features.schema import FEATURE_VERSION, svm_schema
 from hara.features.svm import SvmFeatures, svm_features
 from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
+from hara.json_text import parse_json
 from hara.labels import LabelVocabulary
 from hara.recording_checks import LIBRARY_ERRORS, other_hara_file
 from hara.recording_file import read_recording
@@ -365,7 +366,7 @@ def _read_session(group: h5py.Group, path: Path) -> SessionFeatures:
         raise HaraInputError(f"{where}/times_s is not finite and strictly increasing.")
     if not np.isfinite(data["svm684"]).all():
         raise HaraInputError(f"{where}/svm684 holds NaN or infinite values (features are finite, 0 where missing).")
-    names = json.loads(_attribute_text(group, "label_names", path))
+    names = parse_json(_attribute_text(group, "label_names", path), source=f"{where}: its label_names attribute")
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise HaraInputError(f"{where}: its label_names attribute is not a list of label names.")
     vocabulary = LabelVocabulary(tuple(names), _attribute_text(group, "background", path))

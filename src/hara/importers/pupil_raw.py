@@ -23,7 +23,7 @@ import msgpack
 import numpy as np
 from numpy.typing import NDArray
 
-from hara.errors import HaraInputError
+from hara.errors import HaraInputError, library_message
 from hara.importers.pupil_export import PupilGaze
 
 _NESTED_DATUM = 13
@@ -156,21 +156,21 @@ def gaze_from_data(source: str, data: list[dict[str, Any]], timestamps: NDArray[
     norm_pos = np.full((count, 2), np.nan)
     confidence = np.zeros(count)
     for i, datum in enumerate(data):
-        confidence[i] = float(datum.get("confidence", 0.0))
-        points[i] = _vec(datum.get("gaze_point_3d"))
-        norm_pos[i] = _vec(datum.get("norm_pos"), 2)
-        if "eye_centers_3d" in datum:
-            for eye in (0, 1):
-                centers[i, eye] = _vec(_per_eye(datum["eye_centers_3d"], eye))
-                normals[i, eye] = _vec(_per_eye(datum.get("gaze_normals_3d"), eye))
-        elif "eye_center_3d" in datum:
-            topic = str(datum.get("topic", ""))
-            eye = 1 if topic.endswith(".1.") or topic.endswith(".1") else 0
-            base = datum.get("base_data")
-            if isinstance(base, list) and base and isinstance(base[0], Mapping) and "id" in base[0]:
-                eye = int(base[0]["id"])
-            centers[i, eye] = _vec(datum["eye_center_3d"])
-            normals[i, eye] = _vec(datum.get("gaze_normal_3d"))
+        try:
+            confidence[i] = float(datum.get("confidence", 0.0))
+            points[i] = _vec(datum.get("gaze_point_3d"))
+            norm_pos[i] = _vec(datum.get("norm_pos"), 2)
+            if "eye_centers_3d" in datum:
+                for eye in (0, 1):
+                    centers[i, eye] = _vec(_per_eye(datum["eye_centers_3d"], eye))
+                    normals[i, eye] = _vec(_per_eye(datum.get("gaze_normals_3d"), eye))
+            elif "eye_center_3d" in datum:
+                eye = _eye_of(datum)
+                centers[i, eye] = _vec(datum["eye_center_3d"])
+                normals[i, eye] = _vec(datum.get("gaze_normal_3d"))
+        except (AttributeError, TypeError, ValueError, OverflowError) as exc:  # a damaged datum
+            raise HaraInputError(f"{source}: gaze datum {i} is not gaze data as Pupil Capture writes it "
+                                 f"({library_message(exc)}).") from exc
     order = np.argsort(timestamps, kind="stable")
     return PupilGaze(
         source=source,
@@ -183,6 +183,18 @@ def gaze_from_data(source: str, data: list[dict[str, Any]], timestamps: NDArray[
         world_index=np.full(count, -1, dtype=np.int64),
         reordered=int(np.count_nonzero(order != np.arange(count))),
     )
+
+
+def _eye_of(datum: Mapping[str, Any]) -> int:
+    """Which eye (0 or 1) a monocular datum is of: its base datum's id, else its topic."""
+    topic = str(datum.get("topic", ""))
+    eye = 1 if topic.endswith(".1.") or topic.endswith(".1") else 0
+    base = datum.get("base_data")
+    if isinstance(base, list) and base and isinstance(base[0], Mapping) and "id" in base[0]:
+        eye = int(base[0]["id"])
+    if eye not in (0, 1):
+        raise ValueError(f"its base datum names eye {eye}; Pupil's eyes are 0 and 1")
+    return eye
 
 
 def _has_3d(data: list[dict[str, Any]]) -> bool:
