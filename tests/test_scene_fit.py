@@ -137,6 +137,35 @@ def test_an_object_lying_on_its_side_as_its_box_says_and_a_lid_are_left_unchange
         "cap: a lid (resting closed or hinged open says nothing of its frame): not fitted, unchanged.")
 
 
+@pytest.mark.parametrize(("lift_m", "changed"), [(0.006, False), (-0.004, False), (0.03, True)])
+def test_an_upright_object_within_a_centimetre_of_its_plane_is_left_unchanged(lift_m: float, changed: bool) -> None:
+    _, box = _true_box_poses(np.random.default_rng(3))
+    box[:, 1, 2] += lift_m  # the box frames are right; tracking puts the bottle this far above the table
+    bodies = (SourceBody("table", "1", "rigid body"), SourceBody("bottle", "2", "rigid body"))
+    tracks = PoseTracks(np.arange(box.shape[0]) / RATE_HZ, bodies, box)
+    _, bottle = fit_frame_offsets(_recording(tracks, _scene()))
+    assert bottle.up_axis == "+z" and bottle.changed == changed
+    assert bottle.centre_shift_m == pytest.approx(lift_m, abs=1e-3)
+    if not changed:
+        assert bottle.describe() == (f"bottle: local +z is up and its box as given rests on table "
+                                     f"({100 * lift_m:+.1f} cm, within 1 cm): unchanged.")
+
+
+def test_the_plane_an_object_rests_on_is_the_one_under_it_in_most_frames() -> None:
+    _, box = _true_box_poses(np.random.default_rng(4))
+    shelf = np.tile([2.0, 2.0, TABLE_TOP_M + 0.04, 0.0, 0.0, 0.0, 1.0], (box.shape[0], 1))
+    shelf[10:16, :2] = box[10:16, 1, :2]  # a tray passes under the bottle's centre for 6 still frames
+    scene = _scene()
+    tray = SceneObject(3, "tray", "tray", "cube", (0.3, 0.3, 0.02), (0.5, 0.5, 0.5, 1.0), ("plane",))
+    scene = scene.replace_objects((*scene.objects, tray))
+    bodies = (SourceBody("table", "1", "rigid body"), SourceBody("bottle", "2", "rigid body"),
+              SourceBody("tray", "3", "rigid body"))
+    poses = np.concatenate([box, shelf[:, None]], axis=1)
+    _, bottle, _ = fit_frame_offsets(_recording(PoseTracks(np.arange(box.shape[0]) / RATE_HZ, bodies, poses), scene))
+    assert bottle.plane == "table" and not bottle.changed
+    assert bottle.centre_shift_m == pytest.approx(0.0, abs=1e-3)
+
+
 def test_an_object_never_still_is_left_unchanged_and_says_so() -> None:
     tracks, _ = _tracks(np.random.default_rng(1))
     poses = tracks.poses.copy()

@@ -82,8 +82,9 @@ class OffsetProposal:
     plane : str
         The plane object it rests on ("" for none).
     kept : bool
-        Its up axis is not local +z, but its box as given rests on the plane (within
-        :data:`REST_TOLERANCE_M`): an object lying on its side, left unchanged.
+        Its box as given rests on the plane (within :data:`REST_TOLERANCE_M`), so it is left
+        unchanged: upright (a smaller shift is tracking noise), or lying on its side (its up
+        axis is not local +z).
     lid : bool
         A lid (its frame is its hinge's; it rests closed or hinged open): not fitted.
     """
@@ -109,6 +110,10 @@ class OffsetProposal:
         if self.still_frames < MIN_STILL_FRAMES:
             return (f"{self.name}: unchanged; tracked and still (< {100 * STILL_SPEED_M_S:g} cm/s) in "
                     f"{self.still_frames} frames, fewer than {MIN_STILL_FRAMES}.")
+        if self.kept and self.up_axis == "+z":
+            shift = 100 * (self.centre_shift_m or 0.0)
+            return (f"{self.name}: local +z is up and its box as given rests on {self.plane} ({shift:+.1f} cm, within "
+                    f"{100 * REST_TOLERANCE_M:g} cm): unchanged.")
         if self.kept:
             return (f"{self.name}: local {self.up_axis} is up, but its box as given rests on {self.plane} "
                     f"(within {100 * REST_TOLERANCE_M:g} cm): lying on its side, unchanged.")
@@ -160,30 +165,33 @@ def _rest_gap(
 
     ``turned`` (T, N, 7): every object's poses with its up axis turned onto local z, so that a
     plane's extent is measured in its corrected frame; ``own`` (S, 7): the object's poses in
-    the ``frames`` to test. The plane it rests on: a plane object under the object's centre
-    whose top lies below that centre; of several, the highest.
+    the ``frames`` to test. The plane it rests on in a frame: of the plane objects under the
+    object's centre whose top lies below that centre, the highest. The plane named is the one
+    it rests on in most of those frames; None when it rests on none in MIN_STILL_FRAMES frames.
     """
     size = np.asarray(scene.objects[obj].size)
     position = own[:, :3]
     lowest = position[:, 2] - rest_height(own[:, 3:], size)
-    best: tuple[float, float, str] | None = None  # (median top, gap, plane)
-    for plane in scene.with_properties("plane"):
-        if plane == obj:
-            continue
+    planes = [plane for plane in scene.with_properties("plane") if plane != obj]
+    tops = np.full((len(planes), frames.size), -np.inf)
+    for row, plane in enumerate(planes):
         plane_poses = turned[frames, plane]
         ok = np.isfinite(plane_poses).all(axis=-1)
-        if ok.sum() < MIN_STILL_FRAMES:
+        if not ok.any():
             continue
         local = inverse_transform_points(plane_poses[ok], position[ok])
         half = 0.5 * np.asarray(scene.objects[plane].size)
         top = plane_poses[ok, 2] + rest_height(plane_poses[ok, 3:], half * 2)
         under = (np.abs(local[:, 0]) <= half[0]) & (np.abs(local[:, 1]) <= half[1]) & (top < position[ok, 2])
-        if under.sum() < MIN_STILL_FRAMES:
-            continue
-        level = float(np.median(top[under]))
-        if best is None or level > best[0]:
-            best = (level, float(np.median(lowest[ok][under] - top[under])), scene.objects[plane].name)
-    return None if best is None else (best[1], best[2])
+        tops[row, np.flatnonzero(ok)[under]] = top[under]
+    if not planes:
+        return None
+    resting = np.isfinite(tops.max(axis=0))
+    if resting.sum() < MIN_STILL_FRAMES:
+        return None
+    chosen = np.argmax(tops[:, resting], axis=0)
+    gap = float(np.median(lowest[resting] - tops[chosen, np.flatnonzero(resting)]))
+    return gap, scene.objects[planes[int(np.bincount(chosen).argmax())]].name
 
 
 def _up_axis(q: NDArray[np.float64]) -> tuple[int, int, float]:
@@ -232,6 +240,11 @@ def fit_frame_offsets(recording: Recording, *, speed_m_s: float = STILL_SPEED_M_
                                                 f"{'+' if sign > 0 else '-'}{_AXES[index]}", agree, as_given[0],
                                                 as_given[1], kept=True))
                 continue
+        if (index, sign) == (2, 1) and rest is not None and abs(rest[0]) <= REST_TOLERANCE_M:
+            # upright and resting on the plane as given: a shift this small is tracking noise
+            proposals.append(OffsetProposal(name, np.asarray(IDENTITY_POSE), int(frames.size), "+z", agree, rest[0],
+                                            rest[1], kept=True))
+            continue
         if rest is not None:
             correction[:3] = rotate_vectors(correction[3:], np.array([0.0, 0.0, -rest[0]]))
         proposals.append(OffsetProposal(
