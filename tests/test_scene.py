@@ -1,3 +1,4 @@
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +73,18 @@ def test_lid_must_close_an_existing_object(tmp_path):
     data["objects"][9]["lid"]["base"] = "crate"
     with pytest.raises(HaraInputError, match="the lid 'openable_lid' closes 'crate', which is not an object"):
         load_scene(_write(tmp_path, data))
+
+
+def test_a_hinge_axis_without_a_direction_is_refused_and_a_huge_one_is_normalized(tmp_path):
+    data = _scene_data()
+    data["objects"][9]["lid"]["hinge_axis"] = [0, 0, 0]
+    with pytest.raises(HaraInputError, match=r"The 'hinge_axis' of .* must be 3 numbers, not all zero"):
+        load_scene(_write(tmp_path, data))
+    data["objects"][9]["lid"]["hinge_axis"] = [1e200, 0, 1e200]  # its squared length overflows a float
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lid = load_scene(_write(tmp_path, data)).object("openable_lid").lid
+    np.testing.assert_allclose(lid.hinge_axis, [np.sqrt(0.5), 0.0, np.sqrt(0.5)])
 
 
 def test_duplicate_names_and_bad_ids(tmp_path):

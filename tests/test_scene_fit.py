@@ -219,6 +219,7 @@ def test_offset_quaternion_is_normalized() -> None:
         ("{position: [0, 0, .nan]}", r"line 7: the offset 'position' of object 'bottle' must be 3 finite"),
         ("{orientation: [0, 0, 0, 2]}", r"line 7: the offset 'orientation' of object 'bottle' must be a unit"),
         ("{orientation: [0, 0, 0]}", r"line 7: the offset 'orientation' of object 'bottle' must be a unit"),
+        ("{orientation: [1e200, 0, 0, 1e200]}", r"line 7: the offset 'orientation' of object 'bottle' must be a unit"),
         ("{turn: [0, 0, 0, 1]}", r"line 7: unknown key 'turn' in the offset of object 'bottle'; allowed keys"),
     ],
 )

@@ -552,7 +552,17 @@ def _require(group: h5py.Group, names: tuple[str, ...], path: Path) -> dict[str,
     for name in names:
         if name not in group:
             raise HaraInputError(f"{path}: the dataset {group.name}/{name} is missing.")
-    return {name: group[name][()] for name in names}
+    return {name: _real(group, name, path) for name in names}
+
+
+def _real(group: h5py.Group, name: str, path: Path) -> NDArray[Any]:
+    """The dataset ``group/name``, refused unless it holds real numbers (not text, compound or complex)."""
+    item = group[name]
+    if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "fiub":
+        what = "a group" if not isinstance(item, h5py.Dataset) else f"{item.dtype} values"
+        raise HaraInputError(f"{path}: the dataset {group.name}/{name} holds {what}; a predictions file stores real "
+                             "numbers there.")
+    return np.asarray(item[()])
 
 
 def _read_recognition(root: h5py.File, path: Path) -> Recognition | None:
@@ -560,7 +570,7 @@ def _read_recognition(root: h5py.File, path: Path) -> Recognition | None:
         return None
     group = root["recognition"]
     data = _require(group, _RECOGNITION_DATASETS, path)
-    posteriors = group["posteriors"][()].astype(np.float64) if "posteriors" in group else None
+    posteriors = _real(group, "posteriors", path).astype(np.float64) if "posteriors" in group else None
     return Recognition(data["times_s"], data["scores"].astype(np.float64), data["label_ids"], posteriors)
 
 

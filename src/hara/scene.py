@@ -15,6 +15,7 @@ Every value is checked on load; an error names the file, the object and what is 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -421,6 +422,11 @@ def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
     return numbers
 
 
+def _length(values: Sequence[float]) -> float:
+    """The Euclidean length of finite numbers; inf where it overflows (1e200 squared does not)."""
+    return math.hypot(*values)
+
+
 def _parse_object(key: Any, entry: Any, source: str, at: str) -> SceneObject:
     """One object; ``at`` is ``source`` with the line of its key, for messages."""
     try:
@@ -496,7 +502,7 @@ def _parse_offset(
             f"numbers in metres. Got {raw.get('position')!r} instead."
         )
     quaternion = _numbers(raw.get("orientation", [0.0, 0.0, 0.0, 1.0]), 4)
-    norm = float(np.linalg.norm(quaternion)) if quaternion is not None else 0.0
+    norm = _length(quaternion) if quaternion is not None else 0.0
     if quaternion is None or abs(norm - 1.0) > 0.01:
         raise HaraInputError(
             f"{at_line(source, raw, 'orientation')}: the offset 'orientation' of object {name!r} must be a unit "
@@ -515,7 +521,7 @@ def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid
         )
     _check_keys(raw, ("base", "hinge_axis", "hinge_point"), source, f"the lid of object {name!r}")
     axis = _numbers(raw.get("hinge_axis", [1.0, 0.0, 0.0]), 3)
-    if axis is None or np.linalg.norm(axis) < 1e-9:
+    if axis is None or not 1e-9 <= _length(axis) < math.inf:
         raise HaraInputError(
             f"The 'hinge_axis' of {_object_in(name, source, raw, 'hinge_axis')} must be 3 numbers, not all zero. "
             f"Got {raw.get('hinge_axis')!r} instead."
@@ -526,7 +532,7 @@ def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid
             f"The 'hinge_point' of {_object_in(name, source, raw, 'hinge_point')} must be 3 numbers in metres. "
             f"Got {raw.get('hinge_point')!r} instead."
         )
-    unit = np.asarray(axis) / np.linalg.norm(axis)
+    unit = np.asarray(axis) / _length(axis)
     return Lid(
         base=raw["base"],
         hinge_axis=(float(unit[0]), float(unit[1]), float(unit[2])),
@@ -596,11 +602,11 @@ def _parse_gaze(raw: Any, source: str) -> tuple[int | None, tuple[float, ...]]:
             f"Got {headset!r} instead."
         )
     pose = _numbers(raw.get("eye_in_headset", list(identity)), 7)
-    if pose is None or np.linalg.norm(pose[3:]) < 1e-9:
+    if pose is None or not 1e-9 <= _length(pose[3:]) < math.inf:
         raise HaraInputError(
             f"{at_line(source, raw, 'eye_in_headset')}: 'gaze.eye_in_headset' must be a pose of 7 numbers "
             "(x y z qx qy qz qw). "
             f"Got {raw.get('eye_in_headset')!r} instead."
         )
-    quat = np.asarray(pose[3:]) / np.linalg.norm(pose[3:])
+    quat = np.asarray(pose[3:]) / _length(pose[3:])
     return headset, tuple(pose[:3]) + tuple(float(q) for q in quat)

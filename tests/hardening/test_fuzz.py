@@ -10,8 +10,9 @@ or two lines swapped; in HDF5 files a dataset or attribute dropped or retyped, N
 huge values written into a dataset, or a dataset shuffled. For every case the library
 reader (not a subprocess, so the suite is fast) must return a result that passes its own
 checks or raise :class:`~hara.errors.HaraInputError` with a one-line message; anything else
-fails the test, and so does a case that takes longer than ``CASE_LIMIT_S`` (a timer
-interrupts a hang).
+fails the test, and so does a NumPy warning (RuntimeWarning, ComplexWarning: noise beside the
+one line, and often a sign of garbage let through) and a case that takes longer than
+``CASE_LIMIT_S`` (a timer interrupts a hang).
 
 The example count per test is fixed (``derandomize=True``) so CI is fast and repeatable.
 Set the environment variable ``HARA_FUZZ_EXAMPLES`` for a longer run, e.g.::
@@ -42,6 +43,7 @@ import struct
 import subprocess
 import sys
 import time
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -161,7 +163,10 @@ def _run_case(kind: str, call: Callable[[], Any], check: Callable[[Any], None]) 
     faulthandler.dump_traceback_later(BACKSTOP_S, exit=True)
     started = time.perf_counter()
     try:
-        result = call()
+        with warnings.catch_warnings():  # NumPy's noise would reach the user beside the one line
+            warnings.simplefilter("error", RuntimeWarning)
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            result = call()
     except HaraInputError as exc:
         message = str(exc)
         assert message.strip() and "\n" not in message, f"not one line: {message!r}"

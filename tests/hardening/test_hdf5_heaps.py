@@ -161,7 +161,7 @@ def _edit(path: Path, edit) -> Path:  # noqa: ANN001
     (lambda g: g["svm684"].__setitem__((2, 5), np.inf), r"/sessions/s/svm684 holds NaN or infinite values"),
     (lambda g: g["label_ids"].__setitem__(0, 99), r"/sessions/s/label_ids needs one id per sample \(of \d+\), each below 8\.$"),
     (lambda g: g.attrs.__setitem__("label_names", "[]"), r"its label_names attribute is not a list of label names\.$"),
-    (lambda g: g.attrs.__setitem__("label_names", "[1"), r"the feature file is damaged \("),
+    (lambda g: g.attrs.__setitem__("label_names", "[1"), r"/sessions/s: its label_names attribute is not JSON \("),
     (lambda g: (g.__delitem__("svm684_valid"), g.create_dataset("svm684_valid", data=np.ones((2, 684), bool))),
      r"SVM features must have times"),
 ])

@@ -49,14 +49,14 @@ def test_a_scene_nested_deeply_is_refused(tmp_path: Path, capsys: pytest.Capture
         "scene.yaml, line 1: lists and mappings nest deeper than 64 levels.")
 
 
-@pytest.mark.parametrize("rate", ["-120", "0", "nan", "inf"])
+@pytest.mark.parametrize("rate", ["-120", "0", "nan", "inf", "1e-320", "5e7"])
 def test_a_motive_header_rate_that_is_not_positive_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               rate: str) -> None:
     path = take(tmp_path, export_rate=rate)
     out = tmp_path / "s.h5"
     line = refused(capsys, "import", "motive-csv", str(path), "--out", str(out))
-    assert line.endswith(f"take.csv, line 1: the header's 'Export Frame Rate' must be a positive number of Hz. "
-                         f"Got '{rate}' instead; pass --rate to give the rate.")
+    assert line.endswith(f"take.csv, line 1: the header's 'Export Frame Rate' must be a positive number of Hz "
+                         f"(0.001 to 1e+06). Got '{rate}' instead; pass --rate to give the rate.")
     assert not out.exists()
     assert main(["import", "motive-csv", str(path), "--out", str(out), "--rate", "120"]) == 0  # as the line says
     assert len(read_recording(out)) == 4

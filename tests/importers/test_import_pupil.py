@@ -268,3 +268,16 @@ def test_a_world_index_too_large_for_an_integer_reads_as_none(tmp_path):
         warnings.simplefilter("error")  # no "invalid value encountered in cast"
         gaze = read_pupil_gaze_csv(path)
     assert gaze.world_index.tolist() == [3, -1, -1, -1]
+
+
+def test_a_gaze_normal_whose_length_overflows_gives_no_ray_not_a_zero_one(tmp_path):
+    rows = [f"100.0,0,0.9,0.5,0.5,x,0,0,500,10,0,-20,{normal},0,1,,,,,," for normal in ("0", "1e308")]
+    path = tmp_path / "gaze_positions.csv"
+    path.write_text("\n".join([HEADER, *rows]) + "\n")
+    gaze = read_pupil_gaze_csv(path)
+    gaze.gaze_points_mm[:] = np.nan  # rays along the normals
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "overflow encountered in multiply"
+        origins, far = gaze_rays_in_camera(gaze)
+    assert np.isfinite(far[0]).all() and np.isnan(far[1]).all()
+    np.testing.assert_allclose(far[0] - origins[0], [0.0, 0.0, far[0, 2] - origins[0, 2]])

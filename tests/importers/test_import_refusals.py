@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -63,6 +64,11 @@ def test_motive_refusals(tmp_path):
     path.write_text("\n".join(lines[:8] + ["," + lines[8].split(",", 1)[1]] + lines[9:]) + "\n")
     with pytest.raises(HaraInputError, match=r"take.csv, line 9: the Frame cell is blank"):
         read_motive_csv(path)
+    for odd in ("1.5", "1e300"):
+        path.write_text("\n".join(lines[:8] + [odd + "," + lines[8].split(",", 1)[1]] + lines[9:]) + "\n")
+        with pytest.raises(HaraInputError, match=rf"take.csv, line 9: the Frame cell {re.escape(repr(float(odd)))} is not a frame "
+                                                 r"number \(a whole number below 1e\+12\)\.$"):
+            read_motive_csv(path)
     euler = _take(tmp_path, rotation_type="XYZ")
     with pytest.raises(HaraInputError, match=r"The Euler convention must be 'intrinsic' or 'extrinsic'"):
         import_motive_csv(euler, scene=SCENE, euler="sideways")
@@ -176,6 +182,26 @@ def test_table_refusals(tmp_path):
     with pytest.raises(HaraInputError, match=r"m.csv: the time axis spans 0 to 1e\+12 s; a recording spans at most 7 "
                                              r"days from its start \(a longer span is a damaged clock\)\.$"):
         import_pose_table(table("m.csv", good + "1e12,cup,0,0,0,0,0,0,1\n"), scene=SCENE)
+
+
+def test_a_position_beyond_any_lab_is_refused(tmp_path):
+    path = tmp_path / "far.csv"
+    path.write_text("time_s,body,x,y,z,qx,qy,qz,qw\n0,cup,0,0,0,0,0,0,1\n0.01,cup,0,-1e300,0,0,0,0,1\n")
+    with pytest.raises(HaraInputError, match=r"far.csv: cup's y position in frame 1 is -1e\+300, beyond 1e\+07 in any "
+                                             r"unit: the data is damaged\.$"):
+        import_pose_table(path, scene=SCENE)
+
+
+def test_a_bag_whose_few_messages_span_hours_is_refused(tmp_path):
+    recording = make_recording(4, seed=9)
+    times = recording.times_s.copy()
+    times[-1] = 3600.0  # a damaged stamp: 4 messages an hour apart would make 432,001 frames
+    late = Recording(recording.scene, times, recording.object_poses, recording.joint_poses)
+    bag = write_ros2_bag(late, tmp_path / "late.mcap", storage="mcap")
+    (tmp_path / "map.yaml").write_text(BAG_MAP)
+    with pytest.raises(HaraInputError, match=r"late.mcap: its \d+ mapped messages span 3600 s, 432001 frames at 120 "
+                                             r"Hz, over 1000 frames per message: a time stamp is likely damaged"):
+        import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
 
 
 def test_a_bag_whose_times_span_more_than_a_week_is_refused(tmp_path):

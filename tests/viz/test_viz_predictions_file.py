@@ -133,6 +133,21 @@ def test_reader_names_the_file_and_the_problem(tmp_path, predictions):
 
 
 
+@pytest.mark.parametrize(("dataset", "value", "message"), [
+    ("recognition/times_s", np.arange(20) + 0.5j, r"holds complex128 values"),
+    ("recognition/scores", np.array([b"text"] * 20), r"holds \|S4 values"),
+])
+def test_datasets_that_are_not_real_numbers_are_refused(tmp_path, predictions, dataset, value, message):
+    path = tmp_path / "p.h5"
+    write_predictions(path, predictions)
+    with h5py.File(path, "r+") as root:
+        del root[dataset]
+        root[dataset] = value
+    with pytest.raises(HaraInputError, match=rf"p\.h5: the dataset /{dataset} {message}; a predictions file stores "
+                                             r"real numbers there\.$"):
+        read_predictions(path)
+
+
 @pytest.mark.parametrize(("name", "text", "message"), [
     ("metadata_json", "3", r"the attribute 'metadata_json' of / is not a JSON object\.$"),
     ("vocabulary", '{"a": 1}', r"the attribute 'vocabulary' of / is not a JSON list\.$"),

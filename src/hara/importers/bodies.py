@@ -158,6 +158,22 @@ def convert_up_axis(poses: npt.ArrayLike, up: str) -> NDArray[np.float64]:
     return np.concatenate([position, rotation], axis=-1)
 
 
+#: No position of a lab's data comes near this in any unit (10 km in millimetres): beyond is damage.
+MAX_POSITION = 1e7
+
+
+def check_positions(positions: npt.ArrayLike, names: Sequence[str], *, source: str) -> None:
+    """Refuse positions (T, B, 3), in the input's own unit, beyond :data:`MAX_POSITION` (or infinite):
+    damaged data, which would otherwise overflow later arithmetic into zeros or NaN."""
+    values = np.asarray(positions, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        absurd = np.abs(values) > MAX_POSITION  # NaN (untracked) compares False
+    if absurd.any():
+        frame, body, axis = (int(i[0]) for i in np.nonzero(absurd))
+        raise HaraInputError(f"{source}: {names[body]}'s {'xyz'[axis]} position in frame {frame} is "
+                             f"{values[frame, body, axis]:g}, beyond {MAX_POSITION:g} in any unit: the data is damaged.")
+
+
 def guess_length_unit(positions: npt.ArrayLike) -> str:
     """"mm" when the median distance from the origin exceeds 20 (m would be a 20 m room), else "m"."""
     values = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
@@ -319,6 +335,7 @@ def map_bodies(
         not have, two bodies on one target, or (without ``drop_unmapped``) a body that maps
         to nothing; each names the file and line.
     """
+    check_positions(tracks.poses[..., :3], [body.name for body in tracks.bodies], source=source)
     entries = dict(mapping.entries) if mapping is not None else {}
     map_source = mapping.source if mapping is not None else source
     used_entries: set[str] = set()

@@ -31,6 +31,7 @@ from hara.importers.bodies import (
     BodyMapping,
     PoseTracks,
     SourceBody,
+    check_positions,
     convert_up_axis,
     guess_length_unit,
     map_bodies,
@@ -177,12 +178,20 @@ def _header_pairs(row: list[str]) -> dict[str, str]:
     return {cells[i]: cells[i + 1] if i + 1 < len(cells) else "" for i in range(0, len(cells), 2) if cells[i]}
 
 
-def _positive_number(text: str) -> bool:
+#: Frame numbers beyond this are damage: a week at 10,000 Hz is 6e9 frames.
+MAX_FRAME_NUMBER = 1e12
+
+
+#: Frame rates a header may state, Hz: below or above is damage (Motive exports 1 to 1,000 Hz or so).
+HEADER_RATES_HZ = (1e-3, 1e6)
+
+
+def _plausible_rate(text: str) -> bool:
     try:
         value = float(text)
     except ValueError:
         return False
-    return math.isfinite(value) and value > 0
+    return math.isfinite(value) and HEADER_RATES_HZ[0] <= value <= HEADER_RATES_HZ[1]
 
 
 def read_motive_csv(path: str | Path) -> MotiveTake:
@@ -274,6 +283,11 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     if not np.isfinite(frames).all():
         bad = int(np.flatnonzero(~np.isfinite(frames))[0])
         raise HaraInputError(f"{path}, line {first_data + bad + 1}: the Frame cell is blank.")
+    odd = (frames != np.round(frames)) | (np.abs(frames) > MAX_FRAME_NUMBER)
+    if odd.any():
+        bad = int(np.flatnonzero(odd)[0])
+        raise HaraInputError(f"{path}, line {first_data + bad + 1}: the Frame cell {float(frames[bad])!r} is not a frame "
+                             f"number (a whole number below {MAX_FRAME_NUMBER:.0e}).")
     times = check_frame_times(values[:, 1], source=str(path), first_line=first_data + 1)
     rotation_type = header.get("Rotation Type", "Quaternion").strip() or "Quaternion"
     if rotation_type != "Quaternion" and rotation_type.upper() not in EULER_ORDERS:
@@ -434,6 +448,7 @@ def import_motive_csv(
             f"it holds {found}; export it from Motive with Rigid Bodies or Bones enabled."
         )
     assumptions: list[Assumption] = []
+    check_positions(take.positions, [body.name for body in take.bodies], source=str(take.path))
     unit = _length_unit(take, units, assumptions)
     times, rate = _frame_times(take, assumptions, rate_hz)
     quaternions = _quaternions(take, euler, assumptions)
@@ -546,9 +561,10 @@ def _frame_times(take: MotiveTake, assumptions: list[Assumption], rate_hz: float
         return take.times_s[0] + (take.frame_numbers - take.frame_numbers[0]) / rate_hz, rate_hz
     for key in ("Export Frame Rate", "Capture Frame Rate"):
         written = take.header.get(key, "").strip()
-        if written and not _positive_number(written):
-            raise HaraInputError(f"{take.path}, line 1: the header's '{key}' must be a positive number of Hz. "
-                                 f"Got {written!r} instead; pass --rate to give the rate.")
+        if written and not _plausible_rate(written):
+            raise HaraInputError(f"{take.path}, line 1: the header's '{key}' must be a positive number of Hz "
+                                 f"({HEADER_RATES_HZ[0]:g} to {HEADER_RATES_HZ[1]:g}). Got {written!r} instead; pass "
+                                 f"--rate to give the rate.")
         rate = take.header_float(key)
         if not rate:
             continue

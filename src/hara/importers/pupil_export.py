@@ -186,6 +186,16 @@ def read_pupil_gaze_csv(path: str | Path) -> PupilGaze:
     )
 
 
+def _unit_rows(vectors: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each row divided by its length, and the lengths; NaN rows where a length is 0 or not finite
+    (a norm that overflows would otherwise make a zero direction)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        lengths = np.linalg.norm(vectors, axis=1)
+        unit = vectors / lengths[:, None]
+    unit[~np.isfinite(lengths) | (lengths == 0)] = np.nan
+    return unit, lengths
+
+
 def gaze_rays_in_camera(
     gaze: PupilGaze,
     *,
@@ -208,15 +218,15 @@ def gaze_rays_in_camera(
         raise HaraInputError(f"The gaze direction must be 'gaze_point' or 'normals'. Got {direction!r} instead.")
     eye_ok = np.asarray(np.isfinite(gaze.eye_centers_mm).all(axis=2) & np.isfinite(gaze.gaze_normals).all(axis=2))
     eyes = eye_ok.sum(axis=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # damaged values may overflow
         origins_mm = np.where(eye_ok[..., None], gaze.eye_centers_mm, 0.0).sum(axis=1) / eyes
         normal_sum = np.where(eye_ok[..., None], gaze.gaze_normals, 0.0).sum(axis=1)
-        along_normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
+        along_normals, _ = _unit_rows(normal_sum)
         towards = gaze.gaze_points_mm - origins_mm
-        along_point = towards / np.linalg.norm(towards, axis=1, keepdims=True)
+        along_point, towards_mm = _unit_rows(towards)
     has_eye = gaze.eyes_used > 0
     if direction == "gaze_point":
-        use_point = np.isfinite(along_point).all(axis=1) & (np.linalg.norm(towards, axis=1) > 1.0)
+        use_point = np.isfinite(along_point).all(axis=1) & (towards_mm > 1.0)
         directions = np.where(use_point[:, None], along_point, along_normals)
     else:
         directions = along_normals

@@ -49,6 +49,7 @@ from hara.importers.bodies import (
     PoseTracks,
     SourceBody,
     Target,
+    check_positions,
     convert_up_axis,
     map_bodies,
     normalize_quaternions,
@@ -295,11 +296,16 @@ def _open_reader(path: Path) -> Any:
     return reader
 
 
+#: Resampled frames per mapped message beyond which the messages' times are taken for damaged
+#: (a 10 Hz tracker resampled at 120 Hz makes 12).
+MAX_FRAMES_PER_MESSAGE = 1000
+
 #: What rosbags raises for a damaged bag beside its own reader errors: an MCAP cut after its magic
 #: (TypeError from ord() of nothing), a truncated record (struct.error, EOFError, IndexError), a
-#: broken metadata.yaml (KeyError, ValueError), a garbled record length (OverflowError), ...
+#: broken metadata.yaml (KeyError, ValueError), a garbled record length (OverflowError), an index
+#: its own assertions catch out of order (AssertionError), ...
 _DAMAGED_BAG_ERRORS = (OSError, ValueError, KeyError, TypeError, IndexError, EOFError, struct.error, OverflowError,
-                       MemoryError)
+                       MemoryError, AssertionError)
 
 
 def _bag_errors() -> tuple[type[BaseException], ...]:
@@ -494,6 +500,11 @@ def import_rosbag(
     end = max(float(relative[id(t)].max()) for t in moving)
     check_span(0.0, end, f"{path}: the mapped messages' time axis")
     frames = int(np.floor(end * rate + 1e-3)) + 1
+    messages = sum(len(t.times) for t in moving)
+    if frames > MAX_FRAMES_PER_MESSAGE * messages:
+        raise HaraInputError(f"{path}: its {messages} mapped messages span {end:.6g} s, {frames} frames at {rate:g} Hz, "
+                             f"over {MAX_FRAMES_PER_MESSAGE} frames per message: a time stamp is likely damaged (or "
+                             "the rate wrong: --rate).")
     check_memory(frames * len(tracks) * 7 * 8 * 3, what=f"{path}: {frames} frames at {rate:g} Hz of {len(tracks)} "
                  "bodies", advice="give a lower --rate")
     frame_times = np.arange(frames) / rate
@@ -507,6 +518,7 @@ def import_rosbag(
         order = np.argsort(relative[id(track)], kind="stable")
         times = relative[id(track)][order]
         values = np.asarray(track.poses, dtype=np.float64)[order]
+        check_positions(values[:, None, :3], [track.body.name], source=str(path))
         quaternions, _ = normalize_quaternions(values[:, 3:])
         values = convert_up_axis(np.concatenate([values[:, :3] * scale, quaternions], axis=1), bag_map.up)
         if track.static:

@@ -32,6 +32,7 @@ from hara.importers.bodies import (
     BodyMapping,
     PoseTracks,
     SourceBody,
+    check_positions,
     convert_up_axis,
     guess_length_unit,
     map_bodies,
@@ -289,6 +290,7 @@ def import_pose_table(
     else:
         times, bodies, poses = _wide_tracks(table, time_name)
     times = check_frame_times(times, source=source)
+    check_positions(poses[..., :3], [body.name for body in bodies], source=source)
     assumptions = [Assumption("layout", chosen, "given" if layout else "the columns", "--layout")]
     if units is None:
         unit = guess_length_unit(poses[..., :3])
