@@ -192,27 +192,21 @@ def test_a_position_beyond_any_lab_is_refused(tmp_path):
         import_pose_table(path, scene=SCENE)
 
 
-def test_a_bag_whose_few_messages_span_hours_is_refused(tmp_path):
+@pytest.mark.parametrize(("last_s", "message"), [
+    # a damaged stamp: 4 messages an hour apart would make 432,001 frames
+    (3600.0, r"late.mcap: its \d+ mapped messages span 3600 s, 432001 frames at 120 Hz, over 1000 frames per "
+             r"message: a time stamp is likely damaged"),
+    # a damaged clock: the last message eight days after the first
+    (8 * 86400.0, r"late.mcap: the mapped messages' time axis spans 0 to 691200 s; a recording spans at most 7 days"),
+])
+def test_a_bag_whose_times_are_damaged_is_refused(tmp_path, last_s, message):
     recording = make_recording(4, seed=9)
     times = recording.times_s.copy()
-    times[-1] = 3600.0  # a damaged stamp: 4 messages an hour apart would make 432,001 frames
+    times[-1] = last_s
     late = Recording(recording.scene, times, recording.object_poses, recording.joint_poses)
     bag = write_ros2_bag(late, tmp_path / "late.mcap", storage="mcap")
     (tmp_path / "map.yaml").write_text(BAG_MAP)
-    with pytest.raises(HaraInputError, match=r"late.mcap: its \d+ mapped messages span 3600 s, 432001 frames at 120 "
-                                             r"Hz, over 1000 frames per message: a time stamp is likely damaged"):
-        import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
-
-
-def test_a_bag_whose_times_span_more_than_a_week_is_refused(tmp_path):
-    recording = make_recording(4, seed=9)
-    times = recording.times_s.copy()
-    times[-1] = 8 * 86400.0  # a damaged clock: the last message eight days after the first
-    late = Recording(recording.scene, times, recording.object_poses, recording.joint_poses)
-    bag = write_ros2_bag(late, tmp_path / "late.mcap", storage="mcap")
-    (tmp_path / "map.yaml").write_text(BAG_MAP)
-    with pytest.raises(HaraInputError, match=r"late.mcap: the mapped messages' time axis spans 0 to 691200 s; a recording "
-                                             r"spans at most 7 days"):
+    with pytest.raises(HaraInputError, match=message):
         import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
 
 
