@@ -33,8 +33,13 @@ def collections(data: bytes) -> list[int]:
     return found
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(texts=st.lists(st.text(max_size=300), min_size=1, max_size=40), user_block=st.sampled_from([0, 512, 2048]))
+#: Text h5py can store as a variable-length string (UTF-8, without NUL).
+TEXT = st.text(st.characters(exclude_characters="\x00", exclude_categories=("Cs",)), max_size=300)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(texts=st.lists(TEXT, min_size=1, max_size=40), user_block=st.sampled_from([0, 512, 2048]))
 def test_every_collection_h5py_writes_passes_the_walk(tmp_path_factory, texts, user_block):
     path = tmp_path_factory.mktemp("heaps") / "texts.h5"
     with h5py.File(path, "w", userblock_size=user_block) as root:
