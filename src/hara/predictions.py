@@ -494,7 +494,7 @@ def read_predictions(path: str | Path) -> Predictions:
         root = open_hdf5(path, "r")
     except LIBRARY_ERRORS as exc:
         raise HaraInputError(f"{path}: the HDF5 file cannot be opened ({library_message(exc)}).") from exc
-    with root:
+    with root, np.errstate(invalid="ignore"):  # a damaged float32 may be a signalling NaN: NaN all the same
         return _read_open_predictions(root, path)
 
 

@@ -238,7 +238,7 @@ def stream_times(root: h5py.Group, group_name: str, tails: dict[str, tuple[int, 
     nodes = {name: dataset(root, f"{group_name}/{name}", path) for name in tails}
     for name, node in nodes.items():
         check_numeric(node, path, tail=tails[name], what=what if len(tails[name]) > 1 else "")
-    times = np.asarray(times_node[:], dtype=np.float64)
+    times = as_float64(times_node[:])
     stored = times.size
     times = times[:_without_nan_tail(times, times_node.name, path)]
     _check_times(times, times_node.name, path, strictly_increasing=strictly_increasing)
@@ -251,6 +251,13 @@ def stream_times(root: h5py.Group, group_name: str, tails: dict[str, tuple[int, 
                 f"(a crashed writer leaves at most {allowance} rows without times)."
             )
     return times, nodes
+
+
+def as_float64(values: Any) -> NDArray[np.float64]:
+    """``values`` as float64; a signalling NaN (damaged float32 bytes can make one) becomes NaN without
+    NumPy's "invalid value encountered in cast" warning."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(values, dtype=np.float64)
 
 
 def _without_nan_tail(times: NDArray[np.float64], name: str, path: Path) -> int:

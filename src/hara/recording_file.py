@@ -417,13 +417,13 @@ def read_recording(path: str | Path) -> Recording:
         recording = Recording(
             scene=scene,
             times_s=mocap["times_s"],
-            object_poses=checks.untracked_zero_quaternions(mocap["object_poses"].astype(np.float64)),
-            joint_poses=checks.untracked_zero_quaternions(mocap["joint_poses"].astype(np.float64)),
+            object_poses=checks.untracked_zero_quaternions(checks.as_float64(mocap["object_poses"])),
+            joint_poses=checks.untracked_zero_quaternions(checks.as_float64(mocap["joint_poses"])),
             gaze=GazeStream(
                 gaze["times_s"],
-                gaze["origins"].astype(np.float64),
-                gaze["far_points"].astype(np.float64),
-                gaze["confidence"].astype(np.float64),
+                checks.as_float64(gaze["origins"]),
+                checks.as_float64(gaze["far_points"]),
+                checks.as_float64(gaze["confidence"]),
             ),
             start_time_unix=start_time,
             source=source,
@@ -558,7 +558,7 @@ def _read_labels(root: h5py.File, path: Path) -> Segments | None:
     background = checks.text_attribute(group, "background", path)
     try:
         vocabulary = LabelVocabulary(tuple(names), background)
-        return Segments(bounds_node[:].astype(np.float64), ids_node[:].astype(np.int64), vocabulary)
+        return Segments(checks.as_float64(bounds_node[:]), ids_node[:].astype(np.int64), vocabulary)
     except HaraInputError as exc:
         raise HaraInputError(f"{path}: the stored labels are invalid ({exc}).") from exc
 

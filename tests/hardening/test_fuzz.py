@@ -53,7 +53,7 @@ from typing import Any
 import h5py
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from hara.data.datasets import Dataset, SessionInfo
@@ -75,7 +75,11 @@ from test_import_contract import IMPORTERS  # noqa: E402
 EXAMPLES = int(os.environ.get("HARA_FUZZ_EXAMPLES", "10"))
 CASE_LIMIT_S = 5.0
 BACKSTOP_S = 60.0
+#: Without hypothesis's explain phase: it replays a failing case under a line tracer, slowing
+#: pure-Python libraries (pyxdf's clock fit) past CASE_LIMIT_S, so the report showed a timeout
+#: instead of the failure.
 FUZZ = settings(max_examples=EXAMPLES, derandomize=True, deadline=None, database=None,
+                phases=(Phase.explicit, Phase.reuse, Phase.generate, Phase.shrink),
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 REPO = Path(__file__).resolve().parents[2]
 MOTIVE_SAMPLE = REPO / "tests" / "data" / "ha5dzs_motive" / "test_markers_enabled_first120.csv"

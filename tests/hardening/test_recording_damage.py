@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -269,3 +270,21 @@ def test_metadata_values_come_back_as_strings(damaged: Callable[[Damage], Path])
     path = damaged(set_attribute("metadata_json", json.dumps({"actor": "a", "take": 3})))
     assert read_recording(path).metadata == {"actor": "a", "take": "3"}
     assert read_recording_metadata(path) == {"actor": "a", "take": "3"}
+
+
+def test_signalling_nans_in_float32_datasets_read_as_missing_values_without_a_warning(tmp_path: Path) -> None:
+    from hara_testing import make_recording
+
+    path = tmp_path / "snan.h5"
+    write_recording(path, make_recording(24))
+    with h5py.File(path, "r+") as root:  # damaged bytes can make a signalling NaN, which NumPy's cast warns of
+        for name in ("mocap/object_poses", "mocap/joint_poses", "gaze/origins", "gaze/far_points", "gaze/confidence"):
+            values = root[name][()]
+            assert values.dtype == np.float32
+            values.view(np.uint32).reshape(-1)[5] = 0x7F800001
+            root[name][...] = values
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        recording = read_recording(path)
+    assert np.isnan(recording.object_poses.reshape(-1)[5]) and np.isnan(recording.gaze.confidence[5])
+    assert np.isfinite(recording.object_poses.reshape(-1)[:5]).all()

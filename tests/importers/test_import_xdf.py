@@ -10,6 +10,7 @@ import importlib
 import os
 import re
 import sys
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -93,6 +94,20 @@ def test_a_file_of_haras_own_streams_imports_back_exactly(tmp_path):
     assert ("cup", "object cup (by name)") in report.mapped and ("Head", "joint Head (by name)") in report.mapped
     assert any("headset" in item and "places the gaze" in item for item in report.dropped)
     assert "pyxdf's clock synchronization" in report.assumption("clock").value
+
+
+def test_a_signalling_nan_in_a_float32_stream_is_a_missing_value_without_a_warning(tmp_path):
+    rng = np.random.default_rng(3)
+    bodies = len(SCENE.objects) + len(SCENE.skeleton.joints) + 1
+    poses = _poses(rng, 20, bodies)
+    poses.view(np.uint32)[5, 0, 0] = 0x7F800001  # a signalling NaN: what damaged bytes can make
+    times = 100.0 + np.arange(20) / RATE
+    mocap = Stream("hara-mocap", "MoCap", _hara_channels(SCENE), poses.reshape(20, -1), times, rate_hz=RATE)
+    path = write_xdf(tmp_path / "snan.xdf", [mocap])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # casting it to float64 raised "invalid value encountered in cast"
+        recording = import_xdf(path, scene=SCENE, gaze="none").recording
+    assert np.isnan(recording.object_poses[5, 0]).all() and np.isfinite(recording.object_poses[4, 0]).all()
 
 
 def test_the_cli_writes_the_session_float32_exact(tmp_path, capsys):

@@ -317,7 +317,7 @@ def read_feature_file(path: str | Path) -> list[SessionFeatures]:
             raise HaraInputError(f"{path}: not an HDF5 file (a hara feature file is HDF5).")
     root = None
     try:
-        with open_hdf5(path, "r") as root:
+        with open_hdf5(path, "r") as root, np.errstate(invalid="ignore"):  # signalling NaNs read as NaN
             return _read_open_feature_file(root, path)
     except HaraInputError as exc:
         message = str(exc)

@@ -184,8 +184,9 @@ def read_xdf_streams(path: str | Path) -> tuple[tuple[XdfStream, ...], tuple[str
         channels = _channel_dicts(info)
         fields = {key: tuple(_padded([_text(c, key) for c in channels], count))
                   for key in ("label", "object", "type", "unit")}
-        samples = np.zeros((len(raw["time_stamps"]), 0)) if text else \
-            np.asarray(raw["time_series"], dtype=np.float64).reshape(-1, count)
+        with np.errstate(invalid="ignore"):  # a damaged float32 may be a signalling NaN: NaN (missing) all the same
+            samples = np.zeros((len(raw["time_stamps"]), 0)) if text else \
+                np.asarray(raw["time_series"], dtype=np.float64).reshape(-1, count)
         streams.append(XdfStream(
             name=_text(info, "name"), type=_text(info, "type"), labels=fields["label"], objects=fields["object"],
             types=fields["type"], units=fields["unit"], samples=samples,
