@@ -71,6 +71,7 @@ from hara_testing import make_recording
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "importers"))
 from test_import_contract import IMPORTERS  # noqa: E402
+from test_import_rosbag import BAG_MAP as ROSBAG_TEST_MAP  # noqa: E402
 
 EXAMPLES = int(os.environ.get("HARA_FUZZ_EXAMPLES", "10"))
 CASE_LIMIT_S = 5.0
@@ -83,17 +84,8 @@ FUZZ = settings(max_examples=EXAMPLES, derandomize=True, deadline=None, database
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 REPO = Path(__file__).resolve().parents[2]
 MOTIVE_SAMPLE = REPO / "tests" / "data" / "ha5dzs_motive" / "test_markers_enabled_first120.csv"
-BAG_MAP = """\
-world_frame: world
-rate_hz: 120
-max_gap_s: 0.25
-topics:
-  /tf:
-    frames:
-      cup: cup
-      bowl: {object: bowl}
-  /hara/joints/Head/pose: {joint: Head}
-"""
+#: The rosbag tests' bag map, with a max_gap_s to damage too.
+BAG_MAP = ROSBAG_TEST_MAP.replace("rate_hz: 120\n", "rate_hz: 120\nmax_gap_s: 0.25\n")
 #: (kind, "cases" | "refused" | "valid") -> count, printed at the end of the module.
 COUNTS: Counter[tuple[str, str]] = Counter()
 
