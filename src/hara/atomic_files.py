@@ -38,3 +38,24 @@ def fsync_folder(folder: Path) -> None:
         pass
     finally:
         os.close(descriptor)
+
+
+def write_text_atomically(path: Path, text: str, *, durable: bool = False) -> None:
+    """Write ``text`` (UTF-8) to a temporary file beside ``path`` and rename it over ``path``, so that an
+    interrupted write never leaves half a file; ``durable`` also syncs the file to disk before the rename.
+
+    Raises
+    ------
+    OSError
+        When the folder is not writable (the temporary file is removed).
+    """
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with temporary.open("w", encoding="utf-8") as handle:
+            handle.write(text)
+            if durable:
+                handle.flush()
+                os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import click
 
 from hara import __version__
+from hara.atomic_files import write_text_atomically
 from hara.errors import HaraInputError
 
 
@@ -73,13 +73,3 @@ def write_json(path: str | Path | None, payload: object, *, force: bool = False)
         return
     check_output_file(path, force=force)
     write_text_atomically(Path(str(path)), text + "\n")
-
-
-def write_text_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)

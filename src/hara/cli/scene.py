@@ -60,7 +60,8 @@ def scene_fit(session: Path, scene_file: Path | None, out: Path, snapshot: Path 
     """
     import dataclasses
 
-    from hara.cli.app import check_output_file, write_text_atomically
+    from hara.atomic_files import write_text_atomically
+    from hara.cli.app import check_output_file
     from hara.errors import HaraInputError
     from hara.recording_file import read_recording
     from hara.scene import load_scene

@@ -13,7 +13,6 @@ than it: the edits of a session that crashed or was closed unsaved.
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
+from hara.atomic_files import write_text_atomically
 from hara.errors import HaraInputError
 from hara.labels import LabelVocabulary, Segments
 from hara.labeltool.model import LabelEditor
@@ -88,17 +88,10 @@ def write_journal(path: str | Path, segments: Segments, *, confidence: npt.Array
         "label_ids": segments.label_ids.tolist(),
         "confidence": [None if not np.isfinite(c) else float(c) for c in values],
     }
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with temporary.open("w", encoding="utf-8") as handle:
-            json.dump(payload, handle, separators=(",", ":"))
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
+        write_text_atomically(path, json.dumps(payload, separators=(",", ":")), durable=True)
     except OSError as exc:
         raise HaraInputError(f"{path}: cannot write the labels journal ({exc}).") from exc
-    finally:
-        temporary.unlink(missing_ok=True)
 
 
 def read_journal(path: str | Path) -> JournalEntry:
