@@ -22,6 +22,8 @@ from typing import Any
 
 import h5py
 
+from hara.errors import library_message
+
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 HEAP_SIGNATURE = b"GCOL\x01"  # the signature and version 1, the only version there is
 HEAP_ALIGNMENT = 8
@@ -136,6 +138,12 @@ def heap_damage(root: h5py.File | None) -> str | None:
     """What the reader of ``root`` (from :func:`open_hdf5`) found wrong with a global heap collection, or None."""
     reader = getattr(root, "reader", None)
     return reader.damage if isinstance(reader, HeapCheckingReader) else None
+
+
+def damage_message(root: h5py.File | None, error: BaseException) -> str:
+    """Why reading ``root`` failed with ``error``, for a one-line refusal: the damaged global heap
+    its reader found (libhdf5's own message then only says the signature was bad), else the error's."""
+    return heap_damage(root) or library_message(error)
 
 
 def open_with_access(path: str | Path, access: Any, flags: int) -> CheckedFile:

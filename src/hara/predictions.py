@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from hara import __version__
 from hara.errors import HaraInputError, library_message
-from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
+from hara.hdf5_files import HDF5_SIGNATURE, damage_message, open_hdf5
 from hara.json_text import parse_json
 from hara.labels import LabelVocabulary
 from hara.recording import Recording
@@ -533,8 +533,8 @@ def _read_open_predictions(root: h5py.File, path: Path) -> Predictions:
     except HaraInputError as exc:
         message = str(exc)
         raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
-    except (KeyError, ValueError, TypeError, OSError, RuntimeError) as exc:  # h5py: damaged metadata or heaps
-        raise HaraInputError(f"{path}: the predictions file is damaged ({heap_damage(root) or library_message(exc)}).") from exc
+    except LIBRARY_ERRORS as exc:  # h5py: damaged metadata or heaps
+        raise HaraInputError(f"{path}: the predictions file is damaged ({damage_message(root, exc)}).") from exc
 
 
 def _json_attribute(node: h5py.Group, name: str, default: str | None, kind: type, path: Path) -> Any:

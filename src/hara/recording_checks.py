@@ -32,10 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError, library_message
-from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5, open_with_access
+from hara.hdf5_files import HDF5_SIGNATURE, damage_message, open_hdf5, open_with_access
 from hara.json_text import parse_json
 
 FORMAT_NAME = "hara-recording"
+FORMAT_VERSION = 1
 #: hara's other files, by their ``format`` attribute: what each is and which command reads it.
 OTHER_FILES: dict[str, str] = {
     "hara-predictions": "a hara predictions file (hara view SESSION --predictions FILE or hara snapshot "
@@ -52,7 +53,7 @@ def other_hara_file(path: Path, name: object, expected: str) -> str | None:
     if isinstance(text, str) and text != expected and text in OTHER_FILES:
         return f"{path}: is {OTHER_FILES[text]}, not {OTHER_FILES.get(expected, expected)}."
     return None
-FORMAT_VERSION = 1
+
 
 _REQUIRED_DATASETS = (
     "mocap/times_s",
@@ -447,7 +448,7 @@ def reading(path: Path, *, mode: str = "r") -> Iterator[h5py.File]:
     except HaraInputError:
         raise
     except LIBRARY_ERRORS as exc:
-        raise HaraInputError(f"{path}: the recording is damaged ({heap_damage(root) or library_message(exc)}).") from exc
+        raise HaraInputError(f"{path}: the recording is damaged ({damage_message(root, exc)}).") from exc
 
 
 

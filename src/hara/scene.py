@@ -422,11 +422,6 @@ def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
     return numbers
 
 
-def _length(values: Sequence[float]) -> float:
-    """The Euclidean length of finite numbers; inf where it overflows (1e200 squared does not)."""
-    return math.hypot(*values)
-
-
 def _parse_object(key: Any, entry: Any, source: str, at: str) -> SceneObject:
     """One object; ``at`` is ``source`` with the line of its key, for messages."""
     try:
@@ -502,7 +497,7 @@ def _parse_offset(
             f"numbers in metres. Got {raw.get('position')!r} instead."
         )
     quaternion = _numbers(raw.get("orientation", [0.0, 0.0, 0.0, 1.0]), 4)
-    norm = _length(quaternion) if quaternion is not None else 0.0
+    norm = math.hypot(*quaternion) if quaternion is not None else 0.0
     if quaternion is None or abs(norm - 1.0) > 0.01:
         raise HaraInputError(
             f"{at_line(source, raw, 'orientation')}: the offset 'orientation' of object {name!r} must be a unit "
@@ -521,7 +516,7 @@ def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid
         )
     _check_keys(raw, ("base", "hinge_axis", "hinge_point"), source, f"the lid of object {name!r}")
     axis = _numbers(raw.get("hinge_axis", [1.0, 0.0, 0.0]), 3)
-    if axis is None or not 1e-9 <= _length(axis) < math.inf:
+    if axis is None or not 1e-9 <= math.hypot(*axis) < math.inf:  # hypot: 1e200 squared would overflow
         raise HaraInputError(
             f"The 'hinge_axis' of {_object_in(name, source, raw, 'hinge_axis')} must be 3 numbers, not all zero. "
             f"Got {raw.get('hinge_axis')!r} instead."
@@ -532,7 +527,7 @@ def _parse_lid(raw: Any, name: str, source: str, size: tuple[float, ...]) -> Lid
             f"The 'hinge_point' of {_object_in(name, source, raw, 'hinge_point')} must be 3 numbers in metres. "
             f"Got {raw.get('hinge_point')!r} instead."
         )
-    unit = np.asarray(axis) / _length(axis)
+    unit = np.asarray(axis) / math.hypot(*axis)
     return Lid(
         base=raw["base"],
         hinge_axis=(float(unit[0]), float(unit[1]), float(unit[2])),
@@ -602,11 +597,11 @@ def _parse_gaze(raw: Any, source: str) -> tuple[int | None, tuple[float, ...]]:
             f"Got {headset!r} instead."
         )
     pose = _numbers(raw.get("eye_in_headset", list(identity)), 7)
-    if pose is None or not 1e-9 <= _length(pose[3:]) < math.inf:
+    if pose is None or not 1e-9 <= math.hypot(*pose[3:]) < math.inf:
         raise HaraInputError(
             f"{at_line(source, raw, 'eye_in_headset')}: 'gaze.eye_in_headset' must be a pose of 7 numbers "
             "(x y z qx qy qz qw). "
             f"Got {raw.get('eye_in_headset')!r} instead."
         )
-    quat = np.asarray(pose[3:]) / _length(pose[3:])
+    quat = np.asarray(pose[3:]) / math.hypot(*pose[3:])
     return headset, tuple(pose[:3]) + tuple(float(q) for q in quat)

@@ -40,11 +40,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hara import __version__
-from hara.errors import HaraInputError, library_message
+from hara.errors import HaraInputError
 from hara.features.frames import check_rate, uniform_sample_count, uniform_sample_times
 from hara.features.schema import FEATURE_VERSION, svm_schema
 from hara.features.svm import SvmFeatures, svm_features
-from hara.hdf5_files import HDF5_SIGNATURE, heap_damage, open_hdf5
+from hara.hdf5_files import HDF5_SIGNATURE, damage_message, open_hdf5
 from hara.json_text import parse_json
 from hara.labels import LabelVocabulary
 from hara.recording_checks import LIBRARY_ERRORS, other_hara_file
@@ -323,7 +323,7 @@ def read_feature_file(path: str | Path) -> list[SessionFeatures]:
         message = str(exc)
         raise HaraInputError(message if message.startswith(str(path)) else f"{path}: {message}") from exc
     except LIBRARY_ERRORS as exc:
-        raise HaraInputError(f"{path}: the feature file is damaged ({heap_damage(root) or library_message(exc)}).") from exc
+        raise HaraInputError(f"{path}: the feature file is damaged ({damage_message(root, exc)}).") from exc
 
 
 def _read_open_feature_file(root: h5py.File, path: Path) -> list[SessionFeatures]:
