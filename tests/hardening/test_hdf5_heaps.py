@@ -177,6 +177,20 @@ def test_a_feature_file_with_wrong_contents_is_refused_in_one_line(feature_file,
     assert str(caught.value).startswith(str(feature_file)) and "\n" not in str(caught.value)
 
 
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda root: root.__delitem__("sessions"), r"features.h5: holds no /sessions group\.$"),
+    (lambda root: root["sessions"].create_dataset("extra", data=[1.0]), r"features.h5: /sessions/extra is not a group\.$"),
+    (lambda root: root.attrs.__setitem__("format_version", "1"),
+     r"features.h5: feature file format version '1' is not supported; this hara reads version 1\.$"),
+    (lambda root: root.attrs.__setitem__("format", 3), r"features.h5: /: its 'format' attribute is not text\.$"),
+])
+def test_a_feature_file_of_the_wrong_layout_is_refused_in_one_line(feature_file, edit, message):
+    with h5py.File(feature_file, "r+") as root:
+        edit(root)
+    with pytest.raises(HaraInputError, match=message):
+        read_feature_file(feature_file)
+
+
 def test_a_damaged_or_foreign_feature_file_is_refused(feature_file, tmp_path):
     text = tmp_path / "not.h5"
     text.write_text("times,values\n")

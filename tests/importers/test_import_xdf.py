@@ -227,6 +227,8 @@ REFUSALS = [
      r"carries neither hara's world-frame gaze .* Pass --gaze none"),
     ("gaze back", lambda: [_mocap([0.0, 0.1]), _gaze_going_back()], (),
      r"the timestamps of the stream 'hara-gaze' \(Gaze\) go back at sample 1"),
+    ("far position", lambda: [_mocap([0.0, 0.1], samples=np.array([[0, 0, 0, 0, 0, 0, 1.0], [0, 1e30, 0, 0, 0, 0, 1]]))],  # mm: 1e+27 m
+     (), r"stream 'OptiTrack': cup's y position in frame 1 is 1e\+27, beyond 1e\+07 in any unit: the data is damaged"),
 ]
 
 
@@ -242,6 +244,16 @@ def test_refusals_are_one_line_with_exit_2(tmp_path, capsys, case, streams, extr
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert re.search(message, err), err
     assert not (tmp_path / "out.h5").exists()
+
+
+def test_a_file_header_that_is_not_xml_is_refused_in_one_line(tmp_path, capsys):
+    path = write_xdf(tmp_path / "take.xdf", [_mocap([0.0, 0.1])])
+    data = path.read_bytes()
+    assert data.count(b"<info>") >= 1
+    path.write_bytes(data.replace(b"<info>", b"<in\xffo>", 1))  # the file header first: pyxdf's ParseError
+    status, err = _cli(capsys, tmp_path, path)
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert re.search(r"take.xdf: pyxdf cannot read this XDF file \(.*not well-formed", err), err
 
 
 def test_gaze_none_imports_the_motion_capture_only_and_relay_gaze_needs_a_headset(tmp_path):

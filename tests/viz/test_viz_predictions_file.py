@@ -132,6 +132,21 @@ def test_reader_names_the_file_and_the_problem(tmp_path, predictions):
         read_predictions(empty)
 
 
+def test_a_group_for_a_dataset_or_a_missing_vocabulary_is_refused(tmp_path, predictions):
+    path = tmp_path / "p.h5"
+    write_predictions(path, predictions)
+    with h5py.File(path, "r+") as root:
+        del root["recognition/times_s"]
+        root.create_group("recognition/times_s")
+    with pytest.raises(HaraInputError, match=r"p\.h5: the dataset /recognition/times_s holds a group; a predictions "
+                                             r"file stores real numbers there\.$"):
+        read_predictions(path)
+    write_predictions(path, predictions, force=True)
+    with h5py.File(path, "r+") as root:
+        del root.attrs["vocabulary"]
+    with pytest.raises(HaraInputError, match=r"p\.h5: the attribute 'vocabulary' of / is missing\.$"):
+        read_predictions(path)
+
 
 @pytest.mark.parametrize(("dataset", "value", "message"), [
     ("recognition/times_s", np.arange(20) + 0.5j, r"holds complex128 values"),

@@ -164,7 +164,8 @@ MAX_POSITION = 1e7
 
 def check_positions(positions: npt.ArrayLike, names: Sequence[str], *, source: str) -> None:
     """Refuse positions (T, B, 3), in the input's own unit, beyond :data:`MAX_POSITION` (or infinite):
-    damaged data, which would otherwise overflow later arithmetic into zeros or NaN."""
+    damaged data, which would otherwise overflow later arithmetic into zeros or NaN. Each importer
+    calls it on its raw positions, before it guesses units or resamples."""
     values = np.asarray(positions, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         absurd = np.abs(values) > MAX_POSITION  # NaN (untracked) compares False
@@ -335,7 +336,6 @@ def map_bodies(
         not have, two bodies on one target, or (without ``drop_unmapped``) a body that maps
         to nothing; each names the file and line.
     """
-    check_positions(tracks.poses[..., :3], [body.name for body in tracks.bodies], source=source)
     entries = dict(mapping.entries) if mapping is not None else {}
     map_source = mapping.source if mapping is not None else source
     used_entries: set[str] = set()

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from hara.errors import HaraInputError, library_message
 from hara.geometry import transform_points
-from hara.importers.bodies import BodyMapping, PoseTracks, SourceBody, convert_up_axis, map_bodies
+from hara.importers.bodies import BodyMapping, PoseTracks, SourceBody, check_positions, convert_up_axis, map_bodies
 from hara.importers.lsl_channels import (
     _PUPIL_3D,
     GAZE_CHANNELS,
@@ -369,6 +369,7 @@ def import_xdf(path: str | Path, *, scene: Scene, mapping: BodyMapping | None = 
     values = stream.samples * scale
     poses = np.stack([_untracked_to_nan(convert_up_axis(values[:, cols], up)) for cols in owners.values()], axis=1)
     names = list(owners)
+    check_positions(poses[..., :3], names, source=f"{source}, stream {stream.name!r}")
     headset = None
     dropped = [f"channel {label} (not a pose channel)" for label in unused]
     unmapped_headset = HEADSET_NAME in owners and (mapping is None or HEADSET_NAME not in mapping.entries)
