@@ -16,7 +16,7 @@ SOURCE = Path(__file__).resolve().parents[1] / "src"
 #: Parts of hara that sit below evaluation, viz and cli, and may import none of them.
 LOWER_PARTS = ("features", "models", "anticipation", "sim", "importers", "recording", "recording_file", "scene",
                "labels", "geometry", "data", "timing", "smoothing", "recognition", "predictions", "yaml_file",
-               "capture")
+               "capture", "jit")
 UPPER_PACKAGES = ("hara.evaluation", "hara.cli", "hara.viz")
 
 
@@ -112,7 +112,7 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
 #: The data model: modules of the package root that every layer may use.
 BASE = {"", "errors", "geometry", "scene", "labels", "recording", "recording_file", "recording_checks", "hdf5_files",
         "predictions", "timing", "yaml_file", "json_text", "atomic_files", "resources", "info", "quality",
-        "scene_fit"}
+        "scene_fit", "jit"}
 #: What each part may import besides itself (docs/architecture.md); cli and __main__ may import anything.
 ALLOWED: dict[str, set[str]] = {
     "geometry": set(),
