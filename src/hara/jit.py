@@ -22,7 +22,7 @@ try:  # numba is a dependency; a machine where it does not import still runs the
     import numba
     from numba.core.errors import NumbaError
 except ImportError:  # pragma: no cover - exercised by the fallback test through HARA_COMPILED
-    numba = None
+    numba = None  # type: ignore[assignment]
     NumbaError = RuntimeError  # type: ignore[misc,assignment]
 
 #: Set to 0 to run every kernel's NumPy reference instead (the fallback path; for tests and comparisons).

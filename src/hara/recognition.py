@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.anticipation.anticipator import Anticipator, RankedSteps, seed_for_time
+from hara.anticipation.anticipator import Anticipator, anticipate_times
 from hara.data.datasets import Dataset, ProgressCallback
 from hara.data.inputs import input_window
 from hara.errors import HaraInputError
@@ -153,9 +153,7 @@ def predict_recording(model: Recognizer, recording: Recording, *, rate_hz: float
     anticipation = None
     if anticipator is not None:
         when = uniform_sample_times(recording, 1.0 / every_s)
-        ranked = RankedSteps(when.size, anticipator.top_k, anticipator.times_s.size)
-        for row, t in enumerate(when):
-            ranked.add(row, anticipator.anticipate(recording, float(t), seed=seed_for_time(t)))
+        ranked = anticipate_times(anticipator, lambda _: recording, np.zeros(when.size, dtype=np.int64), when)
         anticipation = ranked.series(when, anticipator.times_s)
     metadata = {"smooth": smooth, "rate_hz": f"{rate_hz:g}", "session_fingerprint": session_fingerprint(recording)}
     if anticipator is not None:

@@ -180,3 +180,37 @@ def test_a_prior_of_other_labels_or_malformed_frequencies_is_refused(sim_split):
         Anticipator(scorer, prior=prior)
     with pytest.raises(HaraInputError, match="class_prior needs 8 non-negative frequencies"):
         Anticipator(scorer, prior=scorer, class_prior=[1.0, 2.0])
+
+
+def test_the_step_seed_is_one_non_negative_int64_for_any_finite_time_and_session():
+    from hara.anticipation.anticipator import SEED_MODULUS
+
+    assert seed_for_time(12.3456) == 12_346 and seed_for_time(2.0, 3) == 2_000 + 3 * 1_000_003
+    assert seed_for_time(-0.25) == SEED_MODULUS - 250  # a stream's first frames may precede its start
+    assert seed_for_time(1e300, 7) == (int(round(1e300 * 1000.0)) + 7 * 1_000_003) % SEED_MODULUS
+    for t, session in ((-1e12, -5), (0.0, 0), (3.5, 2**70)):
+        seed = seed_for_time(t, session)
+        assert 0 <= seed < SEED_MODULUS
+        np.random.default_rng(seed)  # a valid seed
+    with pytest.raises(HaraInputError, match="needs a finite time; got nan"):
+        seed_for_time(float("nan"))
+    with pytest.raises(HaraInputError, match="needs a finite time; got inf"):
+        seed_for_time(float("inf"))
+
+
+def test_the_one_loop_gives_each_step_what_the_step_gives(session, svm):
+    from hara.anticipation import anticipate_step, anticipate_times
+
+    anticipator = Anticipator(svm)
+    times = np.array([3.0, 4.5, 6.0])
+    steps = anticipate_times(anticipator, lambda _: session, [0, 2, 2], times)
+    for row, (t, number) in enumerate(zip(times, (0, 2, 2), strict=True)):
+        one = anticipate_step(anticipator, session, float(t), session=number)
+        alone = anticipator.anticipate(session, float(t), seed=seed_for_time(t, number))
+        assert one.labels == alone.labels
+        np.testing.assert_array_equal(one.scores, alone.scores)
+        np.testing.assert_array_equal(steps.ids[row, :len(one.ranked)], [a.label_id for a in one.ranked])
+        np.testing.assert_array_equal(steps.scores[row, :len(one.ranked)], [a.score for a in one.ranked])
+        assert steps.trajectory_counts[row] == len(one.trajectories) and steps.latency_s[row] > 0
+    with pytest.raises(HaraInputError, match="2 session numbers for 3 anticipation times"):
+        anticipate_times(anticipator, lambda _: session, [0, 0], times)

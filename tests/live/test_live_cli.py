@@ -85,6 +85,46 @@ def test_a_replay_as_fast_as_possible_publishes_what_predict_writes(session, mod
     np.testing.assert_allclose(predicted.scores, scores, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(predicted.label_ids, [m["label_id"] for m in recognized])
     np.testing.assert_allclose(predicted.confidence, [m["confidence"] for m in recognized], rtol=1e-9)
+    anticipated = [payload for topic, payload in messages if topic == "hara.anticipation"]
+    assert len(anticipated) == 30
+    three_callers_agree(anticipated, model, model_file, recording, path, folder)
+
+
+def three_callers_agree(anticipated: list[dict], model, model_file: Path, recording, path: Path,  # noqa: ANN001
+                        folder: Path) -> None:
+    """`hara live --replay`, `hara predict --anticipate` and the evaluation's loop: the same futures."""
+    from hara.anticipation import Anticipator, anticipate_times
+    from hara.predictions import read_predictions
+
+    code, _, err = run_cli_subprocess("predict", "--model", model_file, path, "--out", folder / "anticipated",
+                                      "--anticipate", "--every", 1)
+    assert code == 0, err
+    predicted = read_predictions(folder / "anticipated" / f"{path.stem}.predictions.h5").anticipation
+    assert predicted is not None
+    times = np.array([m["session_time_s"] for m in anticipated])
+    np.testing.assert_array_equal(predicted.times_s, times)
+    anticipator = Anticipator(model)
+    looped = anticipate_times(anticipator, lambda _: recording, np.zeros(times.size, dtype=np.int64), times)
+    names = list(model.vocabulary_.names)
+    k = anticipator.top_k  # a step may have fewer futures than k: the files pad with -1 and NaN
+    live_ids = np.array([[names.index(f["label"]) for f in m["top"]] + [-1] * (k - len(m["top"])) for m in anticipated])
+    live_scores = np.array([[f["score"] for f in m["top"]] + [np.nan] * (k - len(m["top"])) for m in anticipated])
+    assert (live_ids >= 0).sum() > len(anticipated)  # more than one future a step
+    np.testing.assert_array_equal(looped.ids, live_ids)
+    np.testing.assert_allclose(looped.scores, live_scores, rtol=1e-12)
+    # A predictions file stores float32.
+    np.testing.assert_array_equal(predicted.label_ids, live_ids)
+    np.testing.assert_array_equal(predicted.scores, live_scores.astype(np.float32).astype(np.float64))
+    np.testing.assert_array_equal(predicted.trajectories, looped.poses.astype(np.float32).astype(np.float64))
+    for row, message in enumerate(anticipated):
+        for rank, future in enumerate(message["top"]):
+            moved = looped.poses[row, rank]
+            if future["object_trajectory"] is not None:
+                np.testing.assert_allclose(future["object_trajectory"], moved[:, :3], rtol=1e-12)
+                np.testing.assert_allclose(future["object_orientations"], moved[:, 3:], rtol=1e-12)
+            elif future["hand_trajectory"] is not None:
+                np.testing.assert_allclose(future["hand_trajectory"], moved[:, :3], rtol=1e-12)
+            np.testing.assert_allclose(future["times_s"], times[row] + predicted.step_times_s, rtol=1e-12)
 
 
 def run_cli_subprocess(*args: object) -> tuple[int, str, str]:

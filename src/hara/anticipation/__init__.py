@@ -2,6 +2,7 @@
 
 ====================================================  ==================================================
 :class:`Anticipator`                                  one step: sample, roll out, score, keep the best
+:func:`anticipate_step`, :func:`anticipate_times`     the step every caller runs (seeded), and the one loop
 :func:`sample_trajectories`, :class:`SamplerConfig`   the hand-made samplers of thesis 5.1
 :class:`MotionLibrary`                                the data-driven sampler (training motion replayed)
 :func:`rollout_recording`                             all rolled-out futures as one recording
@@ -17,6 +18,9 @@ from hara.anticipation.anticipator import (
     AnticipatedActivity,
     Anticipation,
     Anticipator,
+    RankedSteps,
+    anticipate_step,
+    anticipate_times,
     seed_for_time,
     thesis_sampler,
 )
@@ -27,9 +31,9 @@ from hara.anticipation.trajectories import Trajectories, cubic_bezier
 
 __all__ = [
     "ACTIVITIES", "DEFAULT_HORIZON_S", "DEFAULT_TOP_K", "HORIZONS_S", "AnticipatedActivity", "Anticipation",
-    "Anticipator", "Candidate", "SamplerConfig", "SceneState", "Trajectories", "cubic_bezier", "future_times",
-    "input_offsets", "lid_angle", "rollout_recording", "sample_trajectories", "scene_state", "seed_for_time",
-    "thesis_sampler",
+    "Anticipator", "Candidate", "RankedSteps", "SamplerConfig", "SceneState", "Trajectories", "anticipate_step",
+    "anticipate_times", "cubic_bezier", "future_times", "input_offsets", "lid_angle", "rollout_recording",
+    "sample_trajectories", "scene_state", "seed_for_time", "thesis_sampler",
 ]
 
 

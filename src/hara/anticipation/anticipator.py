@@ -13,6 +13,7 @@ is the same computation a trajectory at a time, to check the batch against.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -301,7 +302,9 @@ class RankedSteps:
     """The ranked futures of many anticipation steps as arrays, filled one step at a time.
 
     What a predictions file stores (:class:`hara.predictions.AnticipationSeries`): per step
-    the k best labels and scores, the object or joint each moves, and its poses.
+    the k best labels and scores, the object or joint each moves, and its poses; and what the
+    evaluation reads besides: the labels of the k best *trajectories* (labels may repeat, as
+    the thesis counts), the number of trajectories and each step's latency.
     """
 
     def __init__(self, count: int, k: int, steps: int) -> None:
@@ -310,8 +313,11 @@ class RankedSteps:
         self.objects = np.full((count, k), -1, dtype=np.int64)
         self.joints = np.full((count, k), -1, dtype=np.int64)
         self.poses = np.full((count, k, steps, 7), np.nan)
+        self.by_trajectory = np.full((count, k), -1, dtype=np.int64)
+        self.trajectory_counts = np.zeros(count, dtype=np.int64)
+        self.latency_s = np.zeros(count)
 
-    def add(self, row: int, result: Anticipation) -> None:
+    def add(self, row: int, result: Anticipation, *, latency_s: float = 0.0) -> None:
         for rank, activity in enumerate(result.ranked):
             self.ids[row, rank] = activity.label_id
             self.scores[row, rank] = activity.score
@@ -321,6 +327,11 @@ class RankedSteps:
             elif activity.hand_poses is not None:
                 self.joints[row, rank] = activity.hand_index
                 self.poses[row, rank] = activity.hand_poses
+        k = self.by_trajectory.shape[1]
+        best = result.ranked_label_ids(distinct=False)[:k]
+        self.by_trajectory[row, :best.size] = best
+        self.trajectory_counts[row] = len(result.trajectories)
+        self.latency_s[row] = latency_s
 
     def series(self, times_s: npt.ArrayLike, step_times_s: npt.ArrayLike) -> AnticipationSeries:
         """The steps as a predictions file's anticipation part."""
@@ -328,6 +339,61 @@ class RankedSteps:
                                   step_times_s=np.asarray(step_times_s, dtype=np.float64),
                                   label_ids=self.ids, scores=self.scores, object_index=self.objects,
                                   joint_index=self.joints, trajectories=self.poses)
+
+
+def anticipate_step(anticipator: Anticipator, recording: Recording, time_s: float, *,
+                    session: int = 0) -> Anticipation:
+    """One anticipation step as every caller runs it: ``hara anticipate``, ``hara predict
+    --anticipate`` and ``hara live`` (seeded by :func:`seed_for_time` of the time and session).
+
+    Parameters
+    ----------
+    anticipator : Anticipator
+    recording : Recording
+        A whole session or a live window holding what the step reads before ``time_s``.
+    time_s : float
+        Seconds from the session start (any finite number; a live stream's first frames may precede 0).
+    session : int
+        The session's number (its index in an evaluated dataset; 0 for a single session or a stream).
+    """
+    return anticipator.anticipate(recording, time_s, seed=seed_for_time(time_s, session))
+
+
+def anticipate_times(anticipator: Anticipator, recording_of: Callable[[int], Recording],
+                     session_ids: npt.ArrayLike, times_s: npt.ArrayLike, *,
+                     progress: Callable[[int, int], None] | None = None) -> RankedSteps:
+    """The one loop over anticipation steps: :func:`anticipate_step` at each (session, time), in order.
+
+    Parameters
+    ----------
+    anticipator : Anticipator
+    recording_of : callable
+        The recording of a session number (called once per step; cache there).
+    session_ids : array_like of int, shape (S,)
+    times_s : array_like, shape (S,)
+        Seconds from each session's start.
+    progress : callable, optional
+        ``progress(done, total)`` after each step.
+
+    Returns
+    -------
+    RankedSteps
+        Each step's ranked futures, the labels of its best trajectories, its trajectory count
+        and its latency (seconds of wall time: sampling, rollout, features, scoring).
+    """
+    sessions = np.asarray(session_ids, dtype=np.int64).reshape(-1)
+    times = np.asarray(times_s, dtype=np.float64).reshape(-1)
+    if sessions.size != times.size:
+        raise HaraInputError(f"{sessions.size} session numbers for {times.size} anticipation times.")
+    steps = RankedSteps(times.size, anticipator.top_k, anticipator.times_s.size)
+    for row, (session, time_s) in enumerate(zip(sessions.tolist(), times.tolist(), strict=True)):
+        recording = recording_of(session)
+        start = time.perf_counter()
+        result = anticipate_step(anticipator, recording, time_s, session=session)
+        steps.add(row, result, latency_s=time.perf_counter() - start)
+        if progress is not None:
+            progress(row + 1, times.size)
+    return steps
 
 
 def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> ModelInputs:
@@ -341,6 +407,25 @@ def current_inputs(model: Recognizer, recording: Recording, time_s: float) -> Mo
     return kind.compute(input_window(recording, time_s, kind.reach_s), [time_s])
 
 
+#: Step seeds are taken modulo this: every one is a valid, non-negative NumPy seed that fits an int64.
+SEED_MODULUS = 2**63
+
+
 def seed_for_time(time_s: npt.ArrayLike, session: int = 0) -> int:
-    """The evaluation's seed of a sample: from its time (in milliseconds) and its session."""
-    return int(round(float(np.asarray(time_s)) * 1000.0)) + 1_000_003 * int(session)
+    """The seed of the anticipation step at ``time_s`` of session number ``session``.
+
+    ``(round(1000 time_s) + 1_000_003 session) mod 2**63``: the time in whole milliseconds, so
+    every model (and every caller: the evaluation, ``hara predict``, ``hara live``) samples the
+    same trajectories at the same time of the same session, and the sessions of a dataset
+    differ. Valid for any finite time and any session number (a stream's first frames may
+    precede its start: a negative time gives a seed just below 2**63).
+
+    Raises
+    ------
+    HaraInputError
+        For a time that is not a finite number.
+    """
+    value = float(np.asarray(time_s, dtype=np.float64))
+    if not np.isfinite(value):
+        raise HaraInputError(f"An anticipation step needs a finite time; got {value!r} s.")
+    return (int(round(value * 1000.0)) + 1_000_003 * int(session)) % SEED_MODULUS

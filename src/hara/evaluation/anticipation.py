@@ -26,8 +26,7 @@ from hara.anticipation.anticipator import (
     DEFAULT_HORIZON_S,
     DEFAULT_TOP_K,
     Anticipator,
-    RankedSteps,
-    seed_for_time,
+    anticipate_times,
 )
 from hara.anticipation.datadriven import future_rows
 from hara.anticipation.rollout import future_times
@@ -197,12 +196,6 @@ def limited_threads(threads: int | None) -> Iterator[None]:
             torch.set_num_threads(before)
 
 
-def _padded(ids: IntArray, k: int) -> IntArray:
-    out = np.full(k, -1, dtype=np.int64)
-    out[: min(k, ids.size)] = ids[:k]
-    return out
-
-
 class _Sessions:
     """Session recordings read once each, the latest kept (samples come session by session)."""
 
@@ -231,22 +224,9 @@ def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str
                              f"the data has {list(validation.vocabulary.names)}.")
     samples = samples or anticipation_samples(validation, horizon_s=anticipator.horizon_s, rate_hz=rate_hz)
     sessions = _Sessions(validation)
-    k = anticipator.top_k
-    by_trajectory = np.full((len(samples), k), -1, dtype=np.int64)
-    latency = np.zeros(len(samples))
-    counts = np.zeros(len(samples), dtype=np.int64)
-    kept = RankedSteps(len(samples), k, anticipator.times_s.size)
     with limited_threads(threads):
-        for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
-            recording = sessions.get(int(session))
-            start = time.perf_counter()
-            result = anticipator.anticipate(recording, float(t), seed=seed_for_time(t, int(session)))
-            latency[i] = time.perf_counter() - start
-            by_trajectory[i] = _padded(result.ranked_label_ids(distinct=False), k)
-            counts[i] = len(result.trajectories)
-            kept.add(i, result)
-            if progress is not None:
-                progress(i + 1, len(samples))
+        kept = anticipate_times(anticipator, sessions.get, samples.session_ids, samples.times_s, progress=progress)
+    by_trajectory, latency, counts = kept.by_trajectory, kept.latency_s, kept.trajectory_counts
     return AnticipationEvaluation(name=name or anticipator.model.name, method="sampled",
                                   vocabulary=validation.vocabulary, horizon_s=anticipator.horizon_s,
                                   true_ids=samples.future_label_ids, ranked_ids=kept.ids,

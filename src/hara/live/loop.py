@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from hara.anticipation import Anticipator, seed_for_time
+from hara.anticipation import Anticipator, anticipate_step
 from hara.anticipation.state import MOTION_LOOKBACK_S
 from hara.data.inputs import WINDOW_MARGIN_S
 from hara.errors import HaraInputError
@@ -398,9 +398,9 @@ class LiveLoop:
         """One anticipation step (on whichever thread runs it: it reads only the job and the anticipator)."""
         assert self.anticipator is not None
         time_s, window, completed = job.time_s, job.window, job.completed_s
-        # The evaluation's seed of the time (so a replay samples what it samples); a stream's
-        # first frames may precede its start (a negative time), which a seed cannot be.
-        result = self.anticipator.anticipate(window, time_s, seed=seed_for_time(time_s) % 2**63)
+        # The step every caller runs, with the seed of its time (so a replay samples what
+        # `hara predict --anticipate` and the evaluation sample).
+        result = anticipate_step(self.anticipator, window, time_s)
         futures = tuple(AnticipatedFuture(
             label=a.label, label_id=a.label_id, score=a.score, object=a.object, hand=a.hand,
             times_s=time_s + np.asarray(a.times_s, dtype=np.float64),
