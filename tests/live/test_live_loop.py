@@ -94,6 +94,14 @@ def test_a_replay_as_fast_as_possible_gives_what_recognize_and_the_anticipator_g
     assert final.recognition.published == times.size and final.recognition.skipped == 0
     summary = loop.summary()
     assert summary["frames"] == len(session) and summary["gaze_samples"] == len(session.gaze)
+    # Where the time goes, stage by stage (the status and --stats).
+    assert list(final.recognition.stages_ms) == ["window", "recognize", "publish"]
+    assert list(final.anticipation.stages_ms) == ["window", "sample", "rollout", "features", "score", "prior",
+                                                  "publish"]
+    assert final.anticipation.stages_ms["prior"]["max"] == 0.0  # no prior
+    for stage in ("sample", "rollout", "features", "score"):
+        assert 0 < summary["anticipation"]["stages_ms"][stage]["p50"] < final.anticipation.latency_ms["max"]
+    assert set(final.payload()["anticipation"]["stages_ms"]["features"]) == {"p50", "p90", "p99", "max"}
 
 
 def test_a_burst_is_worked_off_with_the_newest_step_and_the_others_counted(session, model):

@@ -14,8 +14,8 @@ is the same computation a trajectory at a time, to check the batch against.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +41,9 @@ Sampler = Callable[[SceneState, np.random.Generator, FloatArray, float, tuple[st
 HORIZONS_S: tuple[float, ...] = (0.5, 1.0, 2.0)
 DEFAULT_HORIZON_S = 1.0
 DEFAULT_TOP_K = 3
+#: The stages of a step that :attr:`Anticipation.stages_s` times: the sampling of the futures, their
+#: rollout, the features of the rolled-out futures, the scorer's call and the prior's (features and call).
+STAGES = ("sample", "rollout", "features", "score", "prior")
 #: Probabilities are floored here before their logarithm.
 _PROBABILITY_FLOOR = 1e-6
 
@@ -115,6 +118,8 @@ class Anticipation:
     trajectories: Trajectories
     label_ids: IntArray
     scores: FloatArray
+    #: Seconds the step spent in each stage (:data:`STAGES`), as :meth:`Anticipator.anticipate` measured them.
+    stages_s: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -211,13 +216,27 @@ class Anticipator:
         trajectories = self.sampler(state, rng, self.times_s, self.horizon_s, self.activities)
         return state, self.label_samplers.relabel(trajectories, self.model.vocabulary_)
 
-    def score(self, recording: Recording, state: SceneState, trajectories: Trajectories) -> FloatArray:
-        """Each trajectory's score of its own label, in one feature computation and one model call, shape (K,)."""
+    def score(self, recording: Recording, state: SceneState, trajectories: Trajectories, *,
+              stages_s: dict[str, float] | None = None) -> FloatArray:
+        """Each trajectory's score of its own label, in one feature computation and one model call, shape (K,).
+
+        ``stages_s``, when given, receives the seconds spent in the rollout, features, score and prior stages.
+        """
         if len(trajectories) == 0:
             return np.zeros(0)
+        clock = time.perf_counter
+        started = clock()
         rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
-        scores = self.model.scores(self.model.input_kind.compute(rolled, sample_times))
-        return self._weighed(recording, state, self._own(scores, trajectories), trajectories)
+        rolled_out = clock()
+        inputs = self.model.input_kind.compute(rolled, sample_times)
+        computed = clock()
+        own = self._own(self.model.scores(inputs), trajectories)
+        scored = clock()
+        out = self._weighed(recording, state, own, trajectories)
+        if stages_s is not None:
+            stages_s.update(rollout=rolled_out - started, features=computed - rolled_out, score=scored - computed,
+                            prior=clock() - scored if self.prior is not None else 0.0)
+        return out
 
     def _weighed(self, recording: Recording, state: SceneState, own: FloatArray, trajectories: Trajectories) -> FloatArray:
         """The own-label scores, combined with the prior's belief when there is a prior."""
@@ -264,12 +283,16 @@ class Anticipator:
             if len(recording) == 0:
                 raise HaraInputError("The recording has no frames to anticipate from.")
             time_s = float(recording.times_s[-1])
+        started = time.perf_counter()
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         state, trajectories = self.sample(recording, float(time_s), rng)
-        scores = self.score(recording, state, trajectories)
-        return self._result(state, trajectories, scores)
+        stages = {stage: 0.0 for stage in STAGES}
+        stages["sample"] = time.perf_counter() - started
+        scores = self.score(recording, state, trajectories, stages_s=stages)
+        return self._result(state, trajectories, scores, stages)
 
-    def _result(self, state: SceneState, trajectories: Trajectories, scores: FloatArray) -> Anticipation:
+    def _result(self, state: SceneState, trajectories: Trajectories, scores: FloatArray,
+                stages_s: Mapping[str, float]) -> Anticipation:
         ids = self.label_ids(trajectories)
         order = np.argsort(-scores, kind="stable")
         if self.distinct:
@@ -295,7 +318,7 @@ class Anticipator:
                 hand_index=hand,
             ))
         return Anticipation(time_s=state.time_s, horizon_s=self.horizon_s, ranked=tuple(ranked),
-                            trajectories=trajectories, label_ids=ids, scores=scores)
+                            trajectories=trajectories, label_ids=ids, scores=scores, stages_s=stages_s)
 
 
 class RankedSteps:

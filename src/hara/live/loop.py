@@ -79,6 +79,9 @@ class _AnticipationJob:
     completed_s: float
     frame_arrival_s: float
     skipped: int
+    window_s: float = 0.0
+    #: The step's stages (seconds), filled where the step runs.
+    stages_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 #: What the loop hands its messages to; False means the message was dropped (it would have blocked).
@@ -349,8 +352,11 @@ class LiveLoop:
         time_s = self.step_time(k)
         completed, frame_arrival = self._completed_at(time_s, final=final)
         model, smoother = self._active_model(time_s)
+        started = self.clock()
         window = self._window(time_s, model.input_kind.reach_s, final=final)
+        cut = self.clock()
         result = recognize(model, window, [time_s], smoother=smoother)
+        stages = {"window": cut - started, "recognize": self.clock() - cut}
         scores = tuple(float(v) for v in result.scores[0])
         label = int(result.label_ids[0])
         posteriors = None if result.posteriors is None else tuple(float(v) for v in result.posteriors[0])
@@ -365,20 +371,22 @@ class LiveLoop:
             labels=tuple(model.vocabulary_.names), label_id=label, confidence=confidence, scores=scores,
             score_kind=model.score_kind, posteriors=posteriors, inputs=self._inputs(window, time_s), skipped=skipped,
             latency_ms=(self.clock() - completed) * 1000.0)
-        self._send(message, self.recognition, completed, frame_arrival)
+        self._send(message, self.recognition, completed, frame_arrival, stages)
 
     def _anticipate(self, j: int, skipped: int, *, final: bool) -> None:
         time_s = self.anticipation_time(j)
         completed, frame_arrival = self._completed_at(time_s, final=final)
+        started = self.clock()
         window = self._window(time_s, self.anticipation_reach_s, final=final)
+        window_s = self.clock() - started
         if frame_indices_at(window.times_s, [time_s])[0] < 0:
             # No frame at or before the step (the first after a gap in motion capture): nothing to roll out from.
             self.anticipation.skipped += 1
             self.anticipation.without_frame += 1
             return
-        job = _AnticipationJob(j, time_s, window, completed, frame_arrival, skipped)
+        job = _AnticipationJob(j, time_s, window, completed, frame_arrival, skipped, window_s)
         if self._worker is None:
-            self._send(self._anticipation_message(job), self.anticipation, completed, frame_arrival)
+            self._send(self._anticipation_message(job), self.anticipation, completed, frame_arrival, job.stages_s)
         elif self._worker.submit(job) is not None:
             self.anticipation.skipped += 1  # the waiting step it replaced
 
@@ -391,7 +399,7 @@ class LiveLoop:
             skipped = message.step - self._last_anticipation - 1 if self._last_anticipation >= 0 else message.step
             self._last_anticipation = message.step
             self._send(dataclasses.replace(message, skipped=max(skipped, 0)), self.anticipation, job.completed_s,
-                       job.frame_arrival_s)
+                       job.frame_arrival_s, job.stages_s)
         return len(done)
 
     def _anticipation_message(self, job: _AnticipationJob) -> AnticipationMessage:
@@ -401,6 +409,7 @@ class LiveLoop:
         # The step every caller runs, with the seed of its time (so a replay samples what
         # `hara predict --anticipate` and the evaluation sample).
         result = anticipate_step(self.anticipator, window, time_s)
+        job.stages_s.update({"window": job.window_s, **result.stages_s})
         futures = tuple(AnticipatedFuture(
             label=a.label, label_id=a.label_id, score=a.score, object=a.object, hand=a.hand,
             times_s=time_s + np.asarray(a.times_s, dtype=np.float64),
@@ -420,10 +429,15 @@ class LiveLoop:
         if self._worker is not None:
             self._worker.close()
 
-    def _send(self, message: Message, counts: StreamCounts, completed_s: float, frame_arrival_s: float) -> None:
+    def _send(self, message: Message, counts: StreamCounts, completed_s: float, frame_arrival_s: float,
+              stages_s: Mapping[str, float]) -> None:
+        started = self.clock()
         if self.publish is not None and self.publish(message) is False:
             self.unsent += 1
         done = self.clock()
+        for stage, seconds in stages_s.items():
+            counts.stage(stage).add(seconds * 1000.0)
+        counts.stage("publish").add((done - started) * 1000.0)
         counts.published += 1
         counts.latency.add((done - completed_s) * 1000.0)
         counts.delay.add((done - frame_arrival_s) * 1000.0)
@@ -483,13 +497,15 @@ class LiveLoop:
         rate = (counts.published - counts.published_at_status) / elapsed
         counts.published_at_status = counts.published
         return StreamStatus(rate_hz=rate, published=counts.published, skipped=counts.skipped,
-                            latency_ms=counts.latency.percentiles(STATUS_LATENCIES))
+                            latency_ms=counts.latency.percentiles(STATUS_LATENCIES),
+                            stages_ms=counts.stage_percentiles(STATUS_LATENCIES))
 
     def summary(self) -> dict[str, object]:
         """Totals since the start (for ``--stats``): counts, skipped steps, latency percentiles over all messages."""
         def stream(counts: StreamCounts) -> dict[str, object]:
             return {"published": counts.published, "skipped": counts.skipped, "without_frame": counts.without_frame,
-                    "latency_ms": counts.latency.percentiles(), "delay_ms": counts.delay.percentiles()}
+                    "latency_ms": counts.latency.percentiles(), "delay_ms": counts.delay.percentiles(),
+                    "stages_ms": counts.stage_percentiles()}
 
         uptime = self.clock() - self._started_s
         return {

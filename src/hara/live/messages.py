@@ -223,10 +223,14 @@ class StreamStatus:
     published: int
     skipped: int
     latency_ms: Mapping[str, float]
+    #: Per stage of a step (window, recognize / sample, rollout, features, score, prior, publish): p50, p90, p99, max.
+    stages_ms: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def payload(self) -> dict[str, Any]:
         return {"rate_hz": _number(self.rate_hz), "published": self.published, "skipped": self.skipped,
-                "latency_ms": {k: _number(v) for k, v in self.latency_ms.items()}}
+                "latency_ms": {k: _number(v) for k, v in self.latency_ms.items()},
+                "stages_ms": {stage: {k: _number(v) for k, v in values.items()}
+                              for stage, values in self.stages_ms.items()}}
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,19 @@ class StreamCounts:
     latency: LatencyLog = field(default_factory=LatencyLog)
     delay: LatencyLog = field(default_factory=LatencyLog)
     published_at_status: int = 0
+    #: Milliseconds of each stage of a step (window, recognize or sample, rollout, features, score, prior; publish).
+    stages: dict[str, LatencyLog] = field(default_factory=dict)
+
+    def stage(self, name: str) -> LatencyLog:
+        """The log of one stage's times (made on first use, with room for the newest 10,000)."""
+        log = self.stages.get(name)
+        if log is None:
+            log = self.stages[name] = LatencyLog(capacity=10_000)
+        return log
+
+    def stage_percentiles(self, last: int | None = None) -> dict[str, dict[str, float]]:
+        """p50, p90, p99 and max of each stage over the newest ``last`` steps, ms, in the order stages came."""
+        return {name: log.percentiles(last) for name, log in self.stages.items()}
 
 
 __all__ = ["LatencyLog", "StreamCounts"]
