@@ -214,3 +214,49 @@ def test_the_one_loop_gives_each_step_what_the_step_gives(session, svm):
         assert steps.trajectory_counts[row] == len(one.trajectories) and steps.latency_s[row] > 0
     with pytest.raises(HaraInputError, match="2 session numbers for 3 anticipation times"):
         anticipate_times(anticipator, lambda _: session, [0, 0], times)
+
+
+@pytest.mark.parametrize("horizon_s", [0.5, 1.0, 2.0])
+@pytest.mark.parametrize("gaze", [True, False])
+def test_the_compiled_rollout_reads_what_the_rolled_out_recording_gives(session, horizon_s, gaze):
+    from hara.anticipation.rollout import rollout_svm_inputs
+    from hara.anticipation.samplers import SamplerConfig
+    from hara.features.compiled import svm_features_of
+    from hara.features.svm import svm_features
+
+    for t in np.arange(5.0, float(session.times_s[-1]) - 3.0, 7.3):
+        state = scene_state(session, float(t))
+        trajectories = sample_trajectories(state, np.random.default_rng(seed_for_time(t)), future_times(horizon_s),
+                                           horizon_s, SamplerConfig())
+        rolled, sample_times = rollout_recording(session, state, trajectories, horizon_s)
+        reference = svm_features(rolled, sample_times, gaze=gaze)
+        compiled = svm_features_of(rollout_svm_inputs(session, state, trajectories, horizon_s, gaze=gaze),
+                                   block_s=BLOCK_S, horizon_s=horizon_s)
+        compiled = compiled if gaze else compiled.without_gaze()
+        np.testing.assert_array_equal(compiled.times_s, sample_times)
+        np.testing.assert_array_equal(compiled.valid, reference.valid)
+        np.testing.assert_array_equal(compiled.primaries, reference.primaries)
+        np.testing.assert_array_equal(compiled.references, reference.references)
+        np.testing.assert_allclose(compiled.values, reference.values, rtol=1e-12, atol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def hgb(sim_split):
+    return create("hgb", max_iter=20).fit(sim_split.train)
+
+
+# The SVM's compiled kernel sums its float32 products in another order than BLAS: scores agree to float32 rounding.
+@pytest.mark.parametrize(("scorer", "rtol"), [("hgb", 1e-9), ("svm", 2e-5)])
+def test_the_compiled_step_ranks_and_scores_as_the_reference(request, session, scorer, rtol, monkeypatch):
+    anticipator = Anticipator(request.getfixturevalue(scorer))
+    times = np.arange(4.0, float(session.times_s[-1]) - 2.0, 3.1)
+    compiled = [anticipator.anticipate(session, float(t), seed=seed_for_time(t)) for t in times]
+    monkeypatch.setenv("HARA_COMPILED", "0")
+    reference = [anticipator.anticipate(session, float(t), seed=seed_for_time(t)) for t in times]
+    for a, b in zip(compiled, reference, strict=True):
+        assert a.labels == b.labels
+        np.testing.assert_allclose(a.scores, b.scores, rtol=rtol)
+        for x, y in zip(a.ranked, b.ranked, strict=True):
+            for poses in ("object_poses", "hand_poses"):
+                if getattr(y, poses) is not None:
+                    np.testing.assert_array_equal(getattr(x, poses), getattr(y, poses))

@@ -22,12 +22,14 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara.anticipation.labels import LabelSamplers, SamplerMap
-from hara.anticipation.rollout import future_times, hand_poses, rollout_recording
+from hara.anticipation.rollout import BLOCK_S, future_times, hand_poses, rollout_recording, rollout_svm_inputs
 from hara.anticipation.samplers import SamplerConfig, sample_trajectories
 from hara.anticipation.state import SceneState, scene_state
 from hara.anticipation.trajectories import MOVES, Trajectories
-from hara.data.inputs import ModelInputs, input_window
+from hara.data.inputs import ModelInputs, SvmKind, input_window
 from hara.errors import HaraInputError
+from hara.features.compiled import svm_features_of
+from hara.jit import compiled_or_reference
 from hara.models.base import Recognizer
 from hara.predictions import AnticipationSeries
 from hara.recording import Recording
@@ -226,10 +228,27 @@ class Anticipator:
             return np.zeros(0)
         clock = time.perf_counter
         started = clock()
-        rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
-        rolled_out = clock()
-        inputs = self.model.input_kind.compute(rolled, sample_times)
+        times: dict[str, float] = {}
+        kind = self.model.input_kind
+
+        def reference() -> ModelInputs:
+            rolled, sample_times = rollout_recording(recording, state, trajectories, self.horizon_s)
+            times["rolled_out"] = clock()
+            return kind.compute(rolled, sample_times)
+
+        def compiled() -> ModelInputs:
+            assert isinstance(kind, SvmKind)
+            arrays = rollout_svm_inputs(recording, state, trajectories, self.horizon_s, gaze=kind.gaze)
+            times["rolled_out"] = clock()
+            features = svm_features_of(arrays, block_s=BLOCK_S, horizon_s=self.horizon_s)
+            return (features if kind.gaze else features.without_gaze()).as_float32()
+
+        if isinstance(kind, SvmKind):  # the compiled step: no rolled-out recording, one kernel call
+            inputs = compiled_or_reference("svm_features", compiled, reference)
+        else:
+            inputs = reference()
         computed = clock()
+        rolled_out = times["rolled_out"]
         own = self._own(self.model.scores(inputs), trajectories)
         scored = clock()
         out = self._weighed(recording, state, own, trajectories)

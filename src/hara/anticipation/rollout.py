@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from hara import geometry
 from hara.anticipation.state import SceneState
 from hara.anticipation.trajectories import MOVES, Trajectories
-from hara.features.frames import LAGS_S, frame_indices_at
+from hara.features.compiled import SvmKernelInputs
+from hara.features.frames import LAGS_S, frame_indices_at, scene_constants
 from hara.features.sequences import SEQUENCE_STEP_S, SEQUENCE_STEPS
 from hara.recording import GazeStream, Recording, align_gaze
 
@@ -145,3 +146,79 @@ def _held_gaze(recording: Recording, past_times_s: npt.ArrayLike, count: int, n_
     valid = np.concatenate([aligned.valid, np.repeat(aligned.valid[-1:], n_future)])
     return GazeStream(times_s, np.tile(origins, (count, 1)), np.tile(far, (count, 1)),
                       np.tile(valid.astype(np.float64), count))
+
+
+def rollout_svm_inputs(recording: Recording, state: SceneState, trajectories: Trajectories, horizon_s: float, *,
+                       gaze: bool = True) -> SvmKernelInputs:
+    """The compiled SVM kernel's arrays for the rolled-out futures, without a rolled-out recording.
+
+    The same frames, gaze and frame lookups that :func:`rollout_recording` followed by
+    ``svm_features`` at its sample times read, but only the frames the SVM vector reads
+    (``horizon - lag`` for the lags 0, 250, 500 and 1000 ms), and a frame at or before now
+    once for all trajectories (the rolled-out recording repeats it in every block). Sample
+    ``k`` of the frame table is trajectory ``k`` at ``now + horizon_s``.
+
+    Parameters
+    ----------
+    recording : Recording
+    state : SceneState
+    trajectories : Trajectories
+        Given at times that include every positive ``horizon - lag``.
+    horizon_s : float
+    gaze : bool
+        False leaves the gaze rays NaN (the vector without gaze).
+    """
+    read = np.round(horizon_s - np.concatenate([[0.0], LAGS_S]), _OFFSET_DECIMALS)  # (1 + L,) offsets read
+    # Now is always a row: the future frames hold its gaze.
+    past_offsets, future_offsets = np.unique(np.concatenate([[0.0], read[read <= 0]])), np.unique(read[read > 0])
+    count, n_past, n_future = len(trajectories), past_offsets.size, future_offsets.size
+    frames = frame_indices_at(recording.times_s, state.time_s + past_offsets)
+    frames = np.where(frames < 0, frame_indices_at(recording.times_s, [state.time_s])[0], frames)
+    skeleton = recording.scene.skeleton
+    feature_joints = [skeleton.index(name) for name in (skeleton.head, skeleton.left_hand, skeleton.right_hand)]
+    objects = np.empty((n_past + count * n_future,) + state.objects.shape)
+    joints = np.full((n_past + count * n_future, 3, 3), np.nan)
+    objects[:n_past] = recording.object_poses[frames]
+    future_objects = objects[n_past:].reshape((count, n_future) + state.objects.shape)
+    future_objects[:] = state.objects
+    future_joints = np.empty((count, n_future) + state.joints.shape)
+    future_joints[:] = state.joints
+    if count:
+        columns = _time_columns(trajectories.times_s, future_offsets)
+        rows = np.arange(count)
+        by_object = trajectories.moves == MOVES.index("object")
+        by_hand = by_object | (trajectories.moves == MOVES.index("hand"))
+        future_objects[rows[by_object], :, trajectories.object_index[by_object]] = \
+            trajectories.poses[:, columns][by_object]
+        future_joints[rows[by_hand], :, trajectories.hand[by_hand]] = hand_poses(state, trajectories)[:, columns][by_hand]
+    for slot, joint in enumerate(feature_joints):
+        if joint is not None:
+            joints[:n_past, slot] = recording.joint_poses[frames, joint, :3]
+            joints[n_past:, slot] = future_joints[:, :, joint, :3].reshape(-1, 3)
+    origins = far_points = np.full((objects.shape[0], 3), np.nan)
+    if gaze:
+        held = _held_gaze_at(recording, state.time_s + past_offsets)
+        origins = np.concatenate([held[0], np.repeat(held[0][-1:], count * n_future, axis=0)])
+        far_points = np.concatenate([held[1], np.repeat(held[1][-1:], count * n_future, axis=0)])
+    table = np.empty((count, read.size), dtype=np.int64)
+    for column, offset in enumerate(read):
+        if offset <= 0:
+            table[:, column] = np.searchsorted(past_offsets, offset)
+        else:
+            table[:, column] = n_past + np.arange(count) * n_future + np.searchsorted(future_offsets, offset)
+    constants = scene_constants(recording.scene)
+    return SvmKernelInputs(object_poses=objects, joint_positions=joints, gaze_origins=origins,
+                           gaze_far_points=far_points, half_sizes=np.ascontiguousarray(constants.half_sizes.T),
+                           properties=np.ascontiguousarray(constants.properties, dtype=np.float64),
+                           frame_table=table)
+
+
+def _held_gaze_at(recording: Recording, past_times_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The gaze ray at past frames (origins, far points (P, 3), NaN where invalid), as the rolled-out recording
+    holds it: aligned in the past; the newest (now) is what every future frame holds."""
+    gaze = recording.gaze
+    first, last = np.searchsorted(gaze.times_s, [past_times_s.min() - 1.0, past_times_s.max() + 1.0])
+    nearby = GazeStream(gaze.times_s[first:last], gaze.origins[first:last], gaze.far_points[first:last],
+                        gaze.confidence[first:last])
+    aligned = align_gaze(nearby, past_times_s)
+    return aligned.origins, aligned.far_points

@@ -34,11 +34,12 @@ import numpy as np
 import numpy.typing as npt
 
 from hara.errors import HaraInputError
+from hara.features.compiled import svm_features_compiled
 from hara.features.frames import LAGS_S
 from hara.features.relations import RELATION_LAGS_S, relation_features
 from hara.features.schema import FEATURE_VERSION, FeatureSchema, svm_schema
 from hara.features.sequences import SEQUENCE_STEP_S, SEQUENCE_STEPS, SequenceInputs, sequence_inputs
-from hara.features.svm import SvmFeatures, svm_features
+from hara.features.svm import SvmFeatures
 from hara.recording import GAZE_MAX_GAP_S, GazeStream, Recording
 
 #: The inputs of any kind.
@@ -142,7 +143,8 @@ class SvmKind(InputKind):
         self.derived_from = None if gaze else "svm684"
 
     def compute(self, recording: Recording, sample_times_s: npt.ArrayLike) -> SvmFeatures:
-        return svm_features(recording, sample_times_s, gaze=self.gaze).as_float32()  # what models read
+        # The compiled kernels (the NumPy reference, svm_features, where they cannot run); float32 is what models read.
+        return svm_features_compiled(recording, sample_times_s, gaze=self.gaze).as_float32()
 
     def accepts(self, inputs: object) -> bool:
         return isinstance(inputs, SvmFeatures) and inputs.schema.name == self.name

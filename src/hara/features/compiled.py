@@ -259,3 +259,18 @@ def svm_features_compiled(recording: Recording, sample_times_s: npt.ArrayLike, *
         return features if gaze else features.without_gaze()
 
     return compiled_or_reference("svm_features", compiled, lambda: svm_features(recording, times, gaze=gaze))
+
+
+def svm_features_of(inputs: SvmKernelInputs, *, block_s: float = 0.0, horizon_s: float = 0.0) -> SvmFeatures:
+    """The 684 vector of :class:`SvmKernelInputs` (the compiled kernel; no fallback), as SvmFeatures.
+
+    Sample ``s`` is dated ``(s + 1) * block_s + horizon_s`` (the sample times of the
+    anticipation's rolled-out futures; 0 by default).
+    """
+    values, valid, primaries, references = svm_feature_arrays(
+        inputs.object_poses, inputs.joint_positions, inputs.gaze_origins, inputs.gaze_far_points,
+        half_sizes=inputs.half_sizes, properties=inputs.properties, frame_table=inputs.frame_table,
+    )
+    times = (np.arange(values.shape[0], dtype=np.float64) + 1.0) * block_s + horizon_s
+    return SvmFeatures(times_s=times, values=values, valid=valid, schema=svm_schema(gaze=True),
+                       primaries=primaries, references=references)
