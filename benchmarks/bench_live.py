@@ -6,9 +6,10 @@ free ports only, with a subscriber reading every topic, and reports: latency per
 each message kind (from the arrival of the packet that completed the window to the message
 on the socket, as `hara live --stats` measures it), achieved rates and skipped steps, frames
 dropped, the live process's CPU time as a share of one core, and its memory (resident) at
-minute 1 and at the end, with the peak.
+minute 1 and at the end, with the peak; and each stage of a step (`hara.status`'s
+``stages_ms``). ``--busy`` keeps the other core busy with a spinning process.
 
-    .venv/bin/python benchmarks/bench_live.py --minutes 10
+    .venv/bin/python benchmarks/bench_live.py --minutes 10 [--busy]
     .venv/bin/python benchmarks/bench_live.py --minutes 2 --model svm.hara-model --anticipation-rate 1
 """
 
@@ -90,6 +91,10 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     received: dict[str, int] = {}
     transport_ms: list[float] = []
     samples: dict[str, dict[str, float]] = {}
+    busy = None
+    if args.busy:  # a process that keeps the other core busy for the whole run
+        busy = subprocess.Popen([sys.executable, "-c", f"import time\nend = time.time() + {duration + 90}\n"
+                                 "while time.time() < end: pass"])
     try:
         time.sleep(3.0)
         live = subprocess.Popen(hara("live", "--model", model, "--natnet", "127.0.0.1", "--command-port", command,
@@ -112,6 +117,9 @@ def run(args: argparse.Namespace) -> dict[str, object]:
                 samples["end"] = memory_mb(live.pid) | {"cpu_s": cpu_s(live.pid), "at_s": elapsed}
         out, err = live.communicate(timeout=30)
     finally:
+        if busy is not None:
+            busy.kill()
+            busy.wait(10)
         server.terminate()
         server.wait(10)
         subscriber.close(0)
@@ -130,7 +138,7 @@ def report(result: dict[str, object], args: argparse.Namespace) -> None:
     stats = result["stats"]
     assert isinstance(stats, dict)
     uptime = stats["uptime_s"]
-    print(f"# hara live over loopback, {args.minutes:g} min, {platform.node()}, {platform.processor() or platform.machine()}, "
+    print(f"# hara live over loopback, {args.minutes:g} min{' with a busy process on the other core' if args.busy else ''}, {platform.node()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, load average at the end {os.getloadavg()[0]:.2f}")
     print()
     print("| message | published | rate (Hz) | skipped | latency p50 / p90 / p99 / max (ms) | delay p50 / p99 (ms) |")
@@ -143,6 +151,14 @@ def report(result: dict[str, object], args: argparse.Namespace) -> None:
         print(f"| {kind} | {part['published']} | {part['published'] / uptime:.2f} | {part['skipped']} | "
               f"{lat['p50']:.1f} / {lat['p90']:.1f} / {lat['p99']:.1f} / {lat['max']:.1f} | "
               f"{delay['p50']:.1f} / {delay['p99']:.1f} |")
+    print()
+    print("| message | stage | p50 ms | p90 ms | p99 ms | max ms |")
+    print("|---|---|---|---|---|---|")
+    for kind in ("recognition", "anticipation"):
+        part = stats[kind]
+        for stage, values in ((part or {}).get("stages_ms") or {}).items():
+            print(f"| {kind} | {stage} | {values['p50']:.2f} | {values['p90']:.2f} | {values['p99']:.2f} | "
+                  f"{values['max']:.2f} |")
     final = stats["final_status"]["sources"]
     transport = result["transport_ms"]
     assert isinstance(transport, list)
@@ -166,6 +182,7 @@ def main() -> None:
     parser.add_argument("--session-minutes", type=float, default=5.0, help="Length of the served (looped) session.")
     parser.add_argument("--model", type=Path, default=None, help="A model file [default: a quick hgb].")
     parser.add_argument("--anticipation-rate", type=float, default=10.0)
+    parser.add_argument("--busy", action="store_true", help="Keep the other core busy with a spinning process.")
     parser.add_argument("--json", type=Path, default=None, help="Also write the raw results here.")
     args = parser.parse_args()
     result = run(args)

@@ -1,5 +1,5 @@
 """The SVM vector by one compiled kernel: the values :func:`hara.features.svm.svm_features` gives,
-some 20-50 times faster for a few samples (an anticipation step's rolled-out futures).
+5-7 times faster for a few samples (an anticipation step's rolled-out futures: 0.1-0.2 ms for 8).
 
 :func:`svm_features` is the readable definition and the reference; it spends its time in the
 overhead of NumPy calls on tiny arrays. Here one numba kernel loops over samples, slots and
