@@ -315,3 +315,14 @@ def test_bad_loop_settings_are_refused(session, model, option, value, message):
 def test_an_unfitted_model_is_refused(session):
     with pytest.raises(HaraInputError, match="is not fitted yet"):
         LiveLoop(create("hgb"), session.scene)
+
+
+def test_warming_up_compiles_the_kernels_and_leaves_the_loop_as_it_was(session, model):
+    messages: list[Any] = []
+    smoother = online(model)
+    loop = LiveLoop(model, session.scene, smoother=smoother, anticipator=Anticipator(model), publish=messages.append)
+    assert loop.warm_up() > 0
+    assert not messages and smoother.posterior is None
+    assert loop.recognition.published == 0 and loop.anticipation.published == 0 and loop.buffer.frames_received == 0
+    replay(loop, session.window(0.0, 3.0), speed=0)  # and it runs as a fresh loop does
+    assert loop.recognition.published > 0

@@ -88,6 +88,10 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
                     fallback=fallback, fallback_smoother=_smoother(fallback, smooth), gaze_timeout_s=gaze_timeout_s,
                     gaze_wait_s=gaze_wait_s, expects_gaze=expects_gaze, catch_up=catch_up,
                     anticipate_in_thread=not catch_up, clock=clock, start_time_unix=start_time_unix)
+    seconds = loop.warm_up()
+    if seconds >= 1.0:
+        say(f"Compiled hara's kernels in {seconds:.1f} s (the first run on this machine; later runs load them from "
+            "numba's cache)")
     if view is not None:
         from hara.live.publish import Fanout
         from hara.live.viewer import LiveViewer, open_viewer

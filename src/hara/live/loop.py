@@ -51,9 +51,9 @@ from hara.live.stats import StreamCounts
 from hara.live.worker import NewestOnlyWorker
 from hara.models.base import Recognizer
 from hara.recognition import recognize
-from hara.recording import GAZE_MAX_GAP_S, Recording, align_gaze
+from hara.recording import GAZE_MAX_GAP_S, GazeStream, Recording, align_gaze
 from hara.scene import Scene
-from hara.smoothing import OnlineSmoother
+from hara.smoothing import HmmSmoother, OnlineSmoother
 
 FloatArray = NDArray[np.float64]
 
@@ -423,6 +423,34 @@ class LiveLoop:
 
     def _anticipate_job(self, job: _AnticipationJob) -> tuple[AnticipationMessage, _AnticipationJob]:
         return self._anticipation_message(job), job
+
+    def warm_up(self) -> float:
+        """Compile the kernels a step runs (or load them from numba's cache) before frames arrive; seconds taken.
+
+        numba compiles a kernel on its first call; without this the first steps of a stream would
+        wait for it (tens of seconds on a machine's first run, well under one once cached). Runs a
+        step of each model and of the anticipator on a short window of untracked frames, with
+        smoothers of its own, so the loop's state is untouched.
+        """
+        started = time.perf_counter()
+        scene = self.buffer.scene
+        frames = int(round((max(self.recognition_reach_s, self.anticipation_reach_s) + 0.5) * 120.0))
+        times = np.arange(frames) / 120.0
+        nan = np.full((frames, len(scene.objects), 7), np.nan)
+        window = Recording(scene=scene, times_s=times, object_poses=nan,
+                           joint_poses=np.full((frames, len(scene.skeleton.joints), 7), np.nan),
+                           gaze=GazeStream(times, np.zeros((frames, 3)), np.ones((frames, 3)), np.ones(frames)),
+                           source="warm-up")
+        now = float(times[-1])
+        for model in (self.model, self.fallback):
+            if model is not None:
+                stored = getattr(model, "label_transitions_", None)
+                smoother = None if stored is None else HmmSmoother.from_counts(stored[0], stored[1]).online(
+                    score_kind=model.score_kind)
+                recognize(model, window, [now], smoother=smoother)
+        if self.anticipator is not None:
+            self.anticipator.anticipate(window, now, seed=0)
+        return time.perf_counter() - started
 
     def close(self) -> None:
         """Stop the anticipation thread (if any)."""
