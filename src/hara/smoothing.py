@@ -102,6 +102,10 @@ def forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log
                  log_initial: FloatArray) -> FloatArray:
     """One step of the forward filter: the log posterior (L,) over labels after one more sample.
 
+    Compiled (:func:`hara.models.compiled.forward_step`), or :func:`reference_forward_step`
+    where kernels are off (they agree within 1e-12). The offline :func:`forward` and the
+    online :meth:`OnlineSmoother.step` both take this step, so they agree bit for bit.
+
     Parameters
     ----------
     log_posterior : ndarray, shape (L,), or None
@@ -111,6 +115,25 @@ def forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log
         ``[from, to]``.
     log_initial : ndarray, shape (L,)
     """
+    # Imported here: hara.models imports this module, and numba takes half a second to import.
+    from hara.jit import compiled_or_reference
+    from hara.models import compiled
+
+    def run_compiled() -> FloatArray:
+        past = log_initial if log_posterior is None else log_posterior
+        out: FloatArray = compiled.forward_step(np.ascontiguousarray(past, dtype=np.float64), log_posterior is not None,
+                                                np.ascontiguousarray(log_emission, dtype=np.float64),
+                                                np.ascontiguousarray(log_transition, dtype=np.float64),
+                                                np.ascontiguousarray(log_initial, dtype=np.float64))
+        return out
+
+    return compiled_or_reference("forward_step", run_compiled,
+                                 lambda: reference_forward_step(log_posterior, log_emission, log_transition, log_initial))
+
+
+def reference_forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log_transition: FloatArray,
+                           log_initial: FloatArray) -> FloatArray:
+    """:func:`forward_step` in NumPy: the definition the kernel is tested against."""
     if log_posterior is None:
         prior = log_initial
     else:
@@ -238,6 +261,9 @@ class OnlineSmoother:
 
     def step(self, scores: npt.ArrayLike) -> FloatArray:
         """Take one sample's scores (L,); the posterior over labels after it, shape (L,).
+
+        The filter's step is the compiled kernel of :func:`forward_step` (its NumPy
+        reference where kernels are off).
 
         Raises
         ------

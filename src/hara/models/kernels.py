@@ -6,6 +6,10 @@ pair; for the one-vs-rest wrapper, one per class. Computing ``|x - v|^2`` as
 ``|x|^2 + |v|^2 - 2 x.v`` puts the work in one BLAS matrix product per block of samples,
 several times faster than libsvm's sample-by-sample loop, and it needs nothing but arrays,
 so a model file holds no code.
+
+:meth:`KernelExpansion.__call__` and :func:`ovr_shape` run compiled kernels
+(:mod:`hara.models.compiled`) with the same arithmetic, and their NumPy definitions
+(:meth:`KernelExpansion._reference_call`, :func:`reference_ovr_shape`) where kernels are off.
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
+
+from hara.jit import compiled_or_reference
+from hara.models import compiled
 
 FloatArray = NDArray[np.float64]
 
@@ -81,8 +88,28 @@ class KernelExpansion:
         object.__setattr__(self, "_weights32", self.weights.astype(np.float32))
 
     def __call__(self, x: npt.ArrayLike, *, block: int = BLOCK_SAMPLES) -> FloatArray:
-        """Decision values of samples ``x`` (S, D), shape (S, P)."""
+        """Decision values of samples ``x`` (S, D), shape (S, P).
+
+        The compiled expansion (:func:`hara.models.compiled.rbf_decisions`), or
+        :meth:`_reference_call` where kernels are off; both in float32 up to the last
+        product, so they agree to float32 rounding (see ``tests/models/test_compiled_scorers.py``).
+        """
         samples = np.asarray(x, dtype=np.float32)
+        return compiled_or_reference("rbf_decisions", lambda: self._compiled_call(samples, block),
+                                     lambda: self._reference_call(samples, block))
+
+    def _compiled_call(self, samples: NDArray[np.float32], block: int) -> FloatArray:
+        norms: FloatArray = object.__getattribute__(self, "_norms")
+        weights32: NDArray[np.float32] = object.__getattribute__(self, "_weights32")
+        out = np.empty((samples.shape[0], self.weights.shape[1]))
+        for start in range(0, samples.shape[0], block):
+            rows = np.ascontiguousarray(samples[start:start + block], dtype=np.float32)
+            out[start:start + rows.shape[0]] = compiled.rbf_decisions(rows, self.vectors, norms, weights32,
+                                                                      self.intercepts, float(self.gamma))
+        return out
+
+    def _reference_call(self, samples: NDArray[np.float32], block: int = BLOCK_SAMPLES) -> FloatArray:
+        """The NumPy expansion, block by block: the definition the kernel is tested against."""
         out = np.empty((samples.shape[0], self.weights.shape[1]))
         norms: FloatArray = object.__getattribute__(self, "_norms")
         weights32: NDArray[np.float32] = object.__getattribute__(self, "_weights32")
@@ -128,8 +155,24 @@ def ovr_shape(pair_decisions: npt.ArrayLike, first: npt.ArrayLike, second: npt.A
 
     Per class: the number of pairs it wins plus its summed confidence squashed into
     (-1/3, 1/3), so that the confidence breaks ties between equal vote counts but never
-    outweighs a vote.
+    outweighs a vote. Compiled (:func:`hara.models.compiled.ovr_scores`), bit for bit
+    :func:`reference_ovr_shape`.
     """
+    decisions = np.ascontiguousarray(pair_decisions, dtype=np.float64)
+    first_ids = np.asarray(first, dtype=np.int64)
+    second_ids = np.asarray(second, dtype=np.int64)
+
+    def run_compiled() -> FloatArray:
+        out: FloatArray = compiled.ovr_scores(decisions, first_ids, second_ids, int(classes))
+        return out
+
+    return compiled_or_reference("ovr_scores", run_compiled,
+                                 lambda: reference_ovr_shape(decisions, first_ids, second_ids, classes))
+
+
+def reference_ovr_shape(pair_decisions: npt.ArrayLike, first: npt.ArrayLike, second: npt.ArrayLike,
+                        classes: int) -> FloatArray:
+    """:func:`ovr_shape` in NumPy, pair by pair: the definition the kernel is tested against."""
     decisions = np.asarray(pair_decisions, dtype=np.float64)
     votes = np.zeros((decisions.shape[0], classes))
     confidence = np.zeros_like(votes)

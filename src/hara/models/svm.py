@@ -368,7 +368,25 @@ def calibrated_probabilities(scores: FloatArray, a: FloatArray, b: FloatArray) -
     """Per-class sigmoids ``1 / (1 + exp(a f + b))`` normalized to sum to 1 (uniform where all are 0).
 
     As scikit-learn's ``CalibratedClassifierCV(method="sigmoid")`` for more than two classes.
+    Compiled (:func:`hara.models.compiled.platt_probabilities`); :func:`reference_calibrated_probabilities`
+    where kernels are off (the two agree to a few units in the last place).
     """
+    from hara.jit import compiled_or_reference
+    from hara.models import compiled
+
+    values = np.ascontiguousarray(scores, dtype=np.float64)
+    a64, b64 = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+
+    def run_compiled() -> FloatArray:
+        out: FloatArray = compiled.platt_probabilities(values, a64, b64)
+        return out
+
+    return compiled_or_reference("platt_probabilities", run_compiled,
+                                 lambda: reference_calibrated_probabilities(values, a64, b64))
+
+
+def reference_calibrated_probabilities(scores: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """:func:`calibrated_probabilities` in NumPy and SciPy: the definition the kernel is tested against."""
     from scipy.special import expit
 
     probabilities = expit(-(scores * a + b))

@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 from hara.data.inputs import POSITIONS, RELATIONS, SVM684, InputKind, ModelInputs
 from hara.errors import HaraInputError
 from hara.features.svm import SvmFeatures
+from hara.jit import compiled_or_reference
+from hara.models import compiled
 from hara.models.base import ModelState, ProgressCallback, Recognizer, register
 from hara.models.container import require_arrays
 
@@ -38,7 +40,8 @@ class TreeWalk:
 
     Leaves point to themselves with an infinite threshold, so walks step on without checking
     which are done until the end of a round; a node's two children lie side by side in one
-    table, so a step is a few gathers over the node indices of all walks.
+    table, so a step is a few gathers over the node indices of all walks (the NumPy
+    reference, :meth:`_reference_call`); the compiled kernel walks the same table.
     """
 
     def __init__(self, nodes: dict[str, NDArray[Any]], roots: IntArray, tree_class: IntArray,
@@ -48,19 +51,38 @@ class TreeWalk:
         self.feature = np.where(is_leaf, 0, nodes["feature"]).astype(np.intp)
         self.threshold = np.where(is_leaf, np.inf, nodes["threshold"]).astype(np.float64)
         self.missing_left = np.asarray(nodes["missing_left"], dtype=bool) & ~is_leaf
+        self.nan_right = (~self.missing_left).astype(np.intp)
         self.children = np.stack([np.where(is_leaf, index, nodes["left"]),
                                   np.where(is_leaf, index, nodes["right"])], axis=1).astype(np.intp).reshape(-1)
         self.leaf_value = np.asarray(nodes["value"], dtype=np.float64)
         self.is_leaf = is_leaf
         self.roots = np.asarray(roots, dtype=np.intp)
+        self.tree_class = np.asarray(tree_class, dtype=np.intp)
         self.baseline = np.asarray(baseline, dtype=np.float64)
         # Sum tree outputs class by class: a (trees, classes) one-hot matrix.
         self.membership = np.zeros((self.roots.size, self.baseline.size))
         self.membership[np.arange(self.roots.size), tree_class] = 1.0
+        self.tree_depth = _tree_depths(self.children, is_leaf, self.roots)
 
     def __call__(self, x: npt.ArrayLike) -> FloatArray:
-        """Summed leaf values per class of samples ``x`` (S, D), shape (S, K)."""
+        """Summed leaf values per class of samples ``x`` (S, D), shape (S, K).
+
+        The compiled walk (:func:`hara.models.compiled.tree_raw_scores`), or
+        :meth:`_reference_call` where kernels are off: the same leaves, their sums to 1e-12
+        relative (the reference's matrix product adds them in BLAS's order).
+        """
         values = np.asarray(x, dtype=np.float64)
+        return compiled_or_reference("tree_raw_scores", lambda: self._compiled_call(values),
+                                     lambda: self._reference_call(values))
+
+    def _compiled_call(self, values: FloatArray) -> FloatArray:
+        out: FloatArray = compiled.tree_raw_scores(
+            np.ascontiguousarray(values), self.feature, self.threshold, self.nan_right, self.children,
+            self.leaf_value, self.roots, self.tree_class, self.tree_depth, self.baseline)
+        return out
+
+    def _reference_call(self, values: FloatArray) -> FloatArray:
+        """The NumPy walk of all (sample, tree) pairs at once: the definition the kernel is tested against."""
         out = np.empty((values.shape[0], self.baseline.size))
         for start in range(0, values.shape[0], _BLOCK_SAMPLES):
             block = np.ascontiguousarray(values[start:start + _BLOCK_SAMPLES])
@@ -94,6 +116,20 @@ class TreeWalk:
             walking = ~done
             node, offset, where = node[walking], offset[walking], where[walking]
         return leaves.reshape(block.shape[0], trees)
+
+
+def _tree_depths(children: NDArray[np.intp], is_leaf: NDArray[np.bool_], roots: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Each tree's deepest leaf in steps from its root, shape (T,), walking all trees level by level."""
+    depth = np.zeros(roots.size, dtype=np.intp)
+    frontier, tree = roots, np.arange(roots.size, dtype=np.intp)
+    level = 0
+    while frontier.size:
+        depth[tree] = level  # a tree's frontier is non-empty down to its deepest level
+        inner = ~is_leaf[frontier]
+        frontier = np.concatenate([children[2 * frontier[inner]], children[2 * frontier[inner] + 1]])
+        tree = np.tile(tree[inner], 2)
+        level += 1
+    return depth
 
 
 def tree_raw_predictions(
