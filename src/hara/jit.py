@@ -14,6 +14,7 @@ the kernel fails to compile on this machine, or ``HARA_COMPILED=0`` is set, it w
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -29,6 +30,7 @@ except ImportError:  # pragma: no cover - exercised by the fallback test through
 ENVIRONMENT_VARIABLE = "HARA_COMPILED"
 
 Result = TypeVar("Result")
+_ANSI_CODES = re.compile(r"\x1b\[[0-9;]*m")
 _failed: dict[str, str] = {}
 
 
@@ -72,7 +74,7 @@ def compiled_or_reference(name: str, compiled: Callable[[], Result], reference: 
     try:
         return compiled()
     except NumbaError as error:
-        cause = " ".join(str(error).split())[:300]
+        cause = " ".join(_ANSI_CODES.sub("", str(error)).split())[:300]  # numba colours its messages
         _failed[name] = cause
         warnings.warn(f"hara: the compiled kernel {name!r} does not compile on this machine ({cause}); "
                       "using the NumPy reference path (slower, same results).", CompileWarning, stacklevel=2)

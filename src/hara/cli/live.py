@@ -276,8 +276,12 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
         for model in (recognizer, scorer, fallback):
             if model is not None:
                 check_model_fits(model, recording.scene)  # before binding the address
+    from threadpoolctl import threadpool_limits
+
+    # Recognition and anticipation run on threads of their own: one BLAS / OpenMP thread each (a
+    # pool of several per step only waits for the cores the other thread is using).
     with Publisher(address, encoding="json" if use_json else "msgpack", high_water_mark=high_water_mark) as publisher, \
-            stop_on_signals() as stop:
+            stop_on_signals() as stop, threadpool_limits(1):
         say(f"publishing on {publisher.address} ({publisher.encoding})")
         if wait_s > 0 and not publisher.wait_for_subscriber(wait_s):
             say(f"no subscriber within {wait_s:g} s; starting anyway")
