@@ -25,6 +25,7 @@ from hara.cli import (  # noqa: F401  (each module adds its commands to app)
     meta,
     predict,
     recognition,
+    reduce,
     scene,
     simulate,
     view,
