@@ -197,8 +197,8 @@ def _normal_equations(values: NDArray[np.float32], centres: NDArray[np.float32],
     target_sum = np.zeros(outputs)
     for start in range(0, values.shape[0], block):
         part = values[start:start + block]
-        # float64: with a small ridge the nearly collinear kernel columns need it (float32 Gram
-        # matrices of the thesis-size model were numerically singular).
+        # float64: with a small ridge the nearly collinear kernel columns need it (a float32 Gram
+        # matrix of the thesis-size model's centres was numerically singular).
         kernel = rbf_kernel(part, centres, gamma).astype(np.float64)
         targets = exact(part)
         gram += kernel.T @ kernel
