@@ -260,3 +260,31 @@ def test_the_compiled_step_ranks_and_scores_as_the_reference(request, session, s
             for poses in ("object_poses", "hand_poses"):
                 if getattr(y, poses) is not None:
                     np.testing.assert_array_equal(getattr(x, poses), getattr(y, poses))
+
+
+def test_the_rollout_kernel_moves_objects_and_hands_as_the_reference_bit_for_bit(session):
+    from hara.anticipation.rollout import hand_poses, rollout_svm_inputs
+    from hara.anticipation.samplers import SamplerConfig
+
+    skeleton = session.scene.skeleton
+    feature_joints = [skeleton.index(name) for name in (skeleton.head, skeleton.left_hand, skeleton.right_hand)]
+    checked = 0
+    for t in np.arange(3.0, float(session.times_s[-1]) - 2.0, 2.3):
+        state = scene_state(session, float(t))
+        trajectories = sample_trajectories(state, np.random.default_rng(seed_for_time(t)), future_times(1.0), 1.0,
+                                           SamplerConfig())
+        inputs = rollout_svm_inputs(session, state, trajectories, 1.0)
+        hands = hand_poses(state, trajectories)
+        columns = np.searchsorted(trajectories.times_s, [0.5, 0.75, 1.0])
+        future = inputs.joint_positions[1:].reshape(len(trajectories), 3, 3, 3)  # (K, the 3 future times, joint, xyz)
+        moved_objects = inputs.object_poses[1:].reshape((len(trajectories), 3) + state.objects.shape)
+        for k in range(len(trajectories)):
+            for slot, joint in enumerate(feature_joints):
+                moving = trajectories.moves[k] != MOVES.index("nothing") and joint == trajectories.hand[k]
+                expected = hands[k, columns, :3] if moving else np.broadcast_to(state.joints[joint, :3], (3, 3))
+                np.testing.assert_array_equal(future[k, :, slot], expected)
+                checked += moving
+            if trajectories.moves[k] == MOVES.index("object"):
+                np.testing.assert_array_equal(moved_objects[k, :, trajectories.object_index[k]],
+                                              trajectories.poses[k, columns])
+    assert checked > 10

@@ -19,6 +19,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara import geometry
+from hara.anticipation.rollout_kernels import future_frames
 from hara.anticipation.state import SceneState
 from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.features.compiled import SvmKernelInputs
@@ -179,22 +180,20 @@ def rollout_svm_inputs(recording: Recording, state: SceneState, trajectories: Tr
     objects = np.empty((n_past + count * n_future,) + state.objects.shape)
     joints = np.full((n_past + count * n_future, 3, 3), np.nan)
     objects[:n_past] = recording.object_poses[frames]
-    future_objects = objects[n_past:].reshape((count, n_future) + state.objects.shape)
-    future_objects[:] = state.objects
-    future_joints = np.empty((count, n_future) + state.joints.shape)
-    future_joints[:] = state.joints
-    if count:
-        columns = _time_columns(trajectories.times_s, future_offsets)
-        rows = np.arange(count)
-        by_object = trajectories.moves == MOVES.index("object")
-        by_hand = by_object | (trajectories.moves == MOVES.index("hand"))
-        future_objects[rows[by_object], :, trajectories.object_index[by_object]] = \
-            trajectories.poses[:, columns][by_object]
-        future_joints[rows[by_hand], :, trajectories.hand[by_hand]] = hand_poses(state, trajectories)[:, columns][by_hand]
     for slot, joint in enumerate(feature_joints):
         if joint is not None:
             joints[:n_past, slot] = recording.joint_poses[frames, joint, :3]
-            joints[n_past:, slot] = future_joints[:, :, joint, :3].reshape(-1, 3)
+    if count:
+        columns = _time_columns(trajectories.times_s, future_offsets)
+        future_frames(np.ascontiguousarray(state.objects, dtype=np.float64),
+                      np.ascontiguousarray(state.joints, dtype=np.float64),
+                      np.ascontiguousarray(trajectories.poses[:, columns], dtype=np.float64),
+                      trajectories.moves.astype(np.int64), trajectories.object_index.astype(np.int64),
+                      trajectories.hand.astype(np.int64),
+                      np.array([-1 if j is None else j for j in feature_joints], dtype=np.int64),
+                      MOVES.index("object"), MOVES.index("hand"),
+                      objects[n_past:].reshape((count, n_future) + state.objects.shape),
+                      joints[n_past:].reshape(count, n_future, 3, 3))
     origins = far_points = np.full((objects.shape[0], 3), np.nan)
     if gaze:
         held = _held_gaze_at(recording, state.time_s + past_offsets)
