@@ -1,7 +1,7 @@
 """Latency of one anticipation step per scorer, by stage, reference against compiled, on one core (issue 24).
 
     .venv/bin/python benchmarks/bench_anticipation.py [--data DIR] [--steps 200] [--repeats 3]
-        [--scorers svm svm_proba hgb] [--model NAME=FILE ...]
+        [--scorers svm svm_proba hgb lstm lstm_structural] [--model NAME=FILE ...]
 
 Data: the default simulated dataset of `hara demo` (20 minutes in 4 sessions, seed 1),
 simulated into --data on first use. Every scorer is trained on the training part (or read
@@ -41,9 +41,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scorers", nargs="*", default=["svm", "svm_proba", "hgb"],
-                        help="Recognizers to train and score with (lstm and lstm_structural train for minutes).")
+                        help="Recognizers to train and score with (lstm and lstm_structural: --lstm-epochs each).")
     parser.add_argument("--model", action="append", default=[], metavar="NAME=FILE",
                         help="Also score with a saved model file (e.g. a thesis-size SVM and its reduced form).")
+    parser.add_argument("--lstm-epochs", type=int, default=3, help="Epochs of lstm / lstm_structural scorers.")
     parser.add_argument("--no-prior", action="store_true", help="Leave out the hgb x direct hgb prior row.")
     args = parser.parse_args()
 
@@ -64,7 +65,9 @@ def main() -> None:
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, one thread, "
           f"{len(steps)} steps, {args.repeats} repeats, load {load():.1f}")
 
-    fitted = {name: create(name).fit(split.train) for name in args.scorers}
+    # The LSTMs are timed, not evaluated: a few epochs give a model of the same size and cost.
+    lstm = {"max_epochs": args.lstm_epochs, "progress_bar": False, "threads": 1}
+    fitted = {name: create(name, **(lstm if name.startswith("lstm") else {})).fit(split.train) for name in args.scorers}
     scorers: list[tuple[str, object, object]] = [(name, model, None) for name, model in fitted.items()]
     for entry in args.model:
         name, _, path = entry.partition("=")
