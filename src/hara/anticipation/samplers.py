@@ -48,6 +48,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara import geometry
+from hara.anticipation import compiled_samplers
 from hara.anticipation.state import Candidate, SceneState, lid_angle
 from hara.anticipation.trajectories import MOVES, Trajectories, cubic_bezier
 from hara.features.heatmaps import box_cells, plane_coordinates, plane_heatmap
@@ -135,18 +136,8 @@ def importance_sample(values: npt.ArrayLike, count: int, rng: np.random.Generato
     clipped to [0, 1]. Returns fewer indices (none) when no value is positive.
     """
     weights = np.clip(np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0), 0.0, 1.0)
-    if weights.size == 0 or not np.any(weights > 0) or count <= 0:
-        return np.zeros(0, dtype=np.int64)
-    chosen: list[NDArray[np.int64]] = []
-    found = 0
-    for _ in range(max_rounds):
-        draws = rng.integers(0, weights.size, size=batch)
-        accepted = draws[weights[draws] > rng.random(batch)]
-        chosen.append(accepted)
-        found += accepted.size
-        if found >= count:
-            break
-    return np.concatenate(chosen)[:count].astype(np.int64)
+    return compiled_samplers.rejection_sample(weights, bool(np.any(weights > 0)), count, rng, batch=batch,
+                                            max_rounds=max_rounds)
 
 
 def curve_parameter(times_s: npt.ArrayLike, horizon_s: float) -> FloatArray:
@@ -449,6 +440,10 @@ def sample_trajectories(state: SceneState, rng: np.random.Generator, times_s: np
                         activities: tuple[str, ...] = ACTIVITIES) -> Trajectories:
     """Every trajectory the current state allows (thesis 5.1), the null trajectory last.
 
+    The geometry runs in compiled kernels (:mod:`hara.anticipation.compiled_samplers`); where they
+    are off or do not compile, in :func:`reference_trajectories`. Both make the same random draws
+    and give the same trajectories.
+
     Parameters
     ----------
     state : SceneState
@@ -464,7 +459,18 @@ def sample_trajectories(state: SceneState, rng: np.random.Generator, times_s: np
     """
     config = config or SamplerConfig()
     times = np.asarray(times_s, dtype=np.float64)
-    candidates = state.candidates()
+    if compiled_samplers.ready():
+        return compiled_samplers.compiled_trajectories(state, rng, times, horizon_s, config, activities)
+    return reference_trajectories(state, rng, times, horizon_s, config, activities)
+
+
+def reference_trajectories(state: SceneState, rng: np.random.Generator, times_s: npt.ArrayLike, horizon_s: float,
+                           config: SamplerConfig | None = None,
+                           activities: tuple[str, ...] = ACTIVITIES) -> Trajectories:
+    """:func:`sample_trajectories` by the NumPy samplers of this module (the compiled path's reference)."""
+    config = config or SamplerConfig()
+    times = np.asarray(times_s, dtype=np.float64)
+    candidates = state.reference_candidates()
     parts: list[Trajectories] = []
     if not candidates or config.always_reach:
         if "reaching" in activities:

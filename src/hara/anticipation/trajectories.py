@@ -83,6 +83,18 @@ class Trajectories:
                             self.hand[rows], self.times_s, self.poses[rows])
 
 
+def bernstein_basis(s: npt.ArrayLike) -> FloatArray:
+    """The cubic Bernstein polynomials ``(1-s)**3, 3 (1-s)**2 s, 3 (1-s) s**2, s**3`` at ``s`` (F,), shape (4, F).
+
+    :func:`cubic_bezier` weighs its control points by them; the compiled samplers take them as
+    an argument (NumPy's ``**`` is a SIMD ``pow`` that a kernel would not match bit for bit).
+    """
+    t = np.asarray(s, dtype=np.float64)[None, :, None]
+    u = 1.0 - t
+    out: FloatArray = np.concatenate([u**3, 3.0 * u**2 * t, 3.0 * u * t**2, t**3])[..., 0]
+    return out
+
+
 def cubic_bezier(p0: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike, p3: npt.ArrayLike,
                  s: npt.ArrayLike) -> FloatArray:
     """Points of cubic Bezier curves.
@@ -98,8 +110,7 @@ def cubic_bezier(p0: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike, p3: np
     -------
     ndarray, shape (K, F, 3)
     """
-    t = np.asarray(s, dtype=np.float64)[None, :, None]
+    basis = bernstein_basis(s)[:, None, :, None]
     a, b, c, d = (np.asarray(p, dtype=np.float64)[:, None, :] for p in (p0, p1, p2, p3))
-    u = 1.0 - t
-    out: FloatArray = u**3 * a + 3.0 * u**2 * t * b + 3.0 * u * t**2 * c + t**3 * d
+    out: FloatArray = basis[0] * a + basis[1] * b + basis[2] * c + basis[3] * d
     return out
