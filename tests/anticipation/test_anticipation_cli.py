@@ -30,7 +30,9 @@ def test_anticipate_prints_the_table_and_writes_json_report_and_predictions(mode
     assert code == 0, err
     assert "| svm |" in out and "| direct hgb |" in out and "| hgb x direct hgb prior |" in out
     results = json.loads((tmp_path / "a.json").read_text())["anticipation"]
-    assert set(results) == {"svm", "hgb", "svm + data-driven sampler", "direct hgb", "hgb x direct hgb prior"}
+    assert set(results) == {"persistence (the true label now)", "persistence (the label svm recognizes now)", "svm",
+                            "hgb", "svm + data-driven sampler", "direct hgb", "hgb x direct hgb prior"}
+    assert "| persistence (the label svm recognizes now) |" in out and "changes (" in out
     for entry in results.values():
         assert 0.0 <= entry["top3_accuracy"] <= 1.0 and 0.0 <= entry["top1_macro_f1"] <= 1.0
         assert set(entry["latency_ms"]) >= {"p50", "p95", "p99"}

@@ -64,13 +64,15 @@ def test_top_k_counting_and_json_fields():
     truth = np.array([0, 1, 2, 1])
     ranked = np.array([[0, 1, -1], [2, 0, 1], [1, 0, -1], [0, 2, -1]])
     by_trajectory = np.array([[0, 0, 1], [2, 2, 2], [1, 1, 0], [0, 2, 2]])
-    samples = AnticipationSamples(np.zeros(4, dtype=np.int64), np.arange(4.0), truth, np.arange(4))
+    samples = AnticipationSamples(np.zeros(4, dtype=np.int64), np.arange(4.0), truth, np.arange(4),
+                                  current_label_ids=np.array([0, 0, 1, 1]))
     row = AnticipationEvaluation(
         name="x", method="sampled", vocabulary=VOCABULARY, horizon_s=1.0, true_ids=truth, ranked_ids=ranked,
         trajectory_ranked_ids=by_trajectory, latency_s=np.array([0.010, 0.020, 0.030, 0.040]),
         trajectories_per_step=np.array([6, 6, 7, 7]), samples=samples, ranked_scores=np.zeros((4, 3)),
         ranked_objects=np.full((4, 3), -1), ranked_joints=np.full((4, 3), -1),
-        ranked_poses=np.full((4, 3, 2, 7), np.nan), step_times_s=np.array([0.5, 1.0]))
+        ranked_poses=np.full((4, 3, 2, 7), np.nan), step_times_s=np.array([0.5, 1.0]),
+        labels_possible=np.array([2, 3, 2, 2]))
     assert row.top_k_accuracy() == pytest.approx(0.5)
     assert row.top_k_accuracy(trajectories=True) == pytest.approx(0.25)
     data = row.to_dict()
@@ -80,8 +82,36 @@ def test_top_k_counting_and_json_fields():
     assert data["top1_macro_f1"] == pytest.approx(2 / 9)
     assert data["latency_ms"]["p50"] == pytest.approx(25.0) and data["latency_ms"]["p99"] == pytest.approx(39.7)
     assert data["mean_trajectories"] == pytest.approx(6.5) and data["n_samples"] == 4
+    # The change samples (the label 1 s later differs from now's): 1 (0 -> 1) and 2 (1 -> 2).
+    np.testing.assert_array_equal(samples.changes, [False, True, True, False])
+    assert data["change_samples"] == 2 and data["change_top3_accuracy"] == pytest.approx(0.5)
+    assert data["change_top1_accuracy"] == 0.0 and data["change_top1_macro_f1"] == 0.0
+    assert data["labels_possible"] == pytest.approx(2.25)
+    # One segment start (step 2, label 1), not ranked first by the step before it.
+    np.testing.assert_array_equal(row.lead_times_s(), [0.0])
+    assert data["median_lead_s"] is None and data["anticipated_starts"] == 0.0
     table = anticipation_table([row])
-    assert "| x | 0.500 | 0.222 | 0.67 | 0.00 | 0.00 | 25.0 |" in table
+    assert "| x | 0.500 | 2.2 | 0.222 | 0.500 | 0.000 | 0 (0 %) | 0.67 | 0.00 | 0.00 | 25.0 |" in table
+    assert "changes (2): top-3" in table
+
+
+def test_the_lead_time_runs_from_the_earliest_step_that_already_ranked_the_next_label_first():
+    current = np.array([0, 0, 0, 1, 1, 1, 2, 0, 0, 1])
+    top1 = np.array([0, 1, 1, 1, 2, 2, 2, 0, 1, 1])
+    sessions = np.array([0, 0, 0, 0, 0, 0, 0, 0, 1, 1])  # the last two: another session
+    times = np.array([0.0, 1, 2, 3, 4, 5, 6, 7, 0, 1])
+    samples = AnticipationSamples(sessions, times, current, np.arange(10), current_label_ids=current)
+    ranked = np.stack([top1, np.full(10, -1), np.full(10, -1)], axis=1)
+    row = AnticipationEvaluation(
+        name="y", method="direct", vocabulary=VOCABULARY, horizon_s=1.0, true_ids=current, ranked_ids=ranked,
+        trajectory_ranked_ids=ranked, latency_s=np.zeros(10), trajectories_per_step=np.zeros(10, dtype=np.int64),
+        samples=samples, ranked_scores=np.zeros((10, 3)), ranked_objects=np.full((10, 3), -1),
+        ranked_joints=np.full((10, 3), -1), ranked_poses=np.full((10, 3, 2, 7), np.nan),
+        step_times_s=np.array([0.5, 1.0]))
+    # Starts: step 3 (label 1, first by steps 1-2: 2 s ahead), step 6 (label 2, by steps 4-5: 2 s),
+    # step 7 (label 0: step 6 ranked 2, 0 s), step 9 (label 1, by step 8 of the same session: 1 s).
+    np.testing.assert_array_equal(row.lead_times_s(), [2.0, 2.0, 0.0, 1.0])
+    assert row.median_lead_s() == (2.0, 0.75)
 
 
 @pytest.fixture(scope="module")

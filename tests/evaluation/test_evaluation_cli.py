@@ -129,12 +129,17 @@ def test_demo_writes_results_and_report(capsys, tmp_path):
     report = (out_dir / "report.md").read_text()
     assert "confusion_svm.png" in report and (out_dir / "timeline_svm_nogaze.png").exists()
     anticipation = results["anticipation"]
-    assert set(anticipation) == {"svm", "svm_nogaze", "svm + data-driven sampler", "direct hgb"}
+    assert set(anticipation) == {"persistence (the true label now)", "persistence (the label svm recognizes now)",
+                                 "svm", "svm_nogaze", "svm + data-driven sampler", "direct hgb"}
+    truth = anticipation["persistence (the true label now)"]
+    assert truth["labels_possible"] == 1.0 and truth["change_top3_accuracy"] == 0.0  # it never anticipates a change
+    assert truth["change_samples"] > 0 and truth["anticipated_starts"] == 0.0
     for entry in anticipation.values():
         assert 0.0 <= entry["top3_accuracy"] <= 1.0 and 0.0 <= entry["top1_macro_f1"] <= 1.0
+        assert 0.0 <= entry["change_top3_accuracy"] <= 1.0 and 0.0 <= entry["change_top1_macro_f1"] <= 1.0
         assert set(entry["per_class_f1"]) == set(results["recognition"]["svm"]["per_class_f1"])
         assert entry["latency_ms"]["p50"] <= entry["latency_ms"]["p95"] <= entry["latency_ms"]["p99"]
-    assert "Anticipation 1 s ahead" in out and "| direct hgb |" in out
+    assert "Anticipation 1 s ahead" in out and "| direct hgb |" in out and "| persistence (the true label now) |" in out
     assert "anticipation.md" in report and (out_dir / "anticipation_confusion_svm.png").exists()
     # It ends with a few seconds of a demo session replayed live over 127.0.0.1, and their latency line.
     assert re.search(r"^live replay of \S+\.h5 at 5x through tcp://127\.0\.0\.1:\d+ \(svm\): \d+ recognition "

@@ -358,6 +358,8 @@ class RankedSteps:
         self.by_trajectory = np.full((count, k), -1, dtype=np.int64)
         self.trajectory_counts = np.zeros(count, dtype=np.int64)
         self.latency_s = np.zeros(count)
+        #: How many labels each step's trajectories could rank.
+        self.labels_possible = np.zeros(count, dtype=np.int64)
 
     def add(self, row: int, result: Anticipation, *, latency_s: float = 0.0) -> None:
         for rank, activity in enumerate(result.ranked):
@@ -373,6 +375,7 @@ class RankedSteps:
         best = result.ranked_label_ids(distinct=False)[:k]
         self.by_trajectory[row, :best.size] = best
         self.trajectory_counts[row] = len(result.trajectories)
+        self.labels_possible[row] = np.unique(result.label_ids[result.label_ids >= 0]).size
         self.latency_s[row] = latency_s
 
     def series(self, times_s: npt.ArrayLike, step_times_s: npt.ArrayLike) -> AnticipationSeries:

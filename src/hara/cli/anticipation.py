@@ -98,7 +98,7 @@ def anticipate(model_files: tuple[Path, ...], data: tuple[Path, ...], train: tup
                                             preamble=data_section(result.how, inputs))
         click.echo(f"wrote {len(written)} report files to {report_dir}")
     if predictions_dir is not None:
-        _write_predictions(predictions_dir, rows[0], result, force=force)
+        _write_predictions(predictions_dir, next(r for r in rows if r.method == "sampled"), result, force=force)
     if json_out is not None:
         write_json(json_out, force=force, payload={"models": [str(p) for p in model_files], "split": result.how,
                                                    "inputs": inputs, "anticipation": results_json(rows)})

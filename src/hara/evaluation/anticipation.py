@@ -57,12 +57,23 @@ class AnticipationSamples:
         The true label at ``time + horizon``.
     rows : ndarray of int64, shape (S,)
         Each sample's row in the dataset it was drawn from.
+    current_label_ids : ndarray of int64, shape (S,), optional
+        The true label at the sample's time (what persistence carries forward); -1 where unknown.
     """
 
     session_ids: IntArray
     times_s: FloatArray
     future_label_ids: IntArray
     rows: IntArray
+    current_label_ids: IntArray | None = None
+
+    @property
+    def changes(self) -> NDArray[np.bool_]:
+        """The *change samples*: the label ``horizon`` later differs from the label now (shape (S,))."""
+        if self.current_label_ids is None:
+            return np.zeros(self.times_s.size, dtype=bool)
+        out: NDArray[np.bool_] = (self.current_label_ids >= 0) & (self.current_label_ids != self.future_label_ids)
+        return out
 
     def __len__(self) -> int:
         return int(self.times_s.size)
@@ -92,7 +103,8 @@ def anticipation_samples(dataset: Dataset, *, horizon_s: float = DEFAULT_HORIZON
         raise HaraInputError(f"No validation sample at {rate_hz:g} Hz has a label {horizon_s:g} s later; "
                              "the validation part is too short.")
     return AnticipationSamples(session_ids=dataset.session_ids[rows], times_s=dataset.times_s[rows],
-                               future_label_ids=dataset.label_ids[future[rows]], rows=rows)
+                               future_label_ids=dataset.label_ids[future[rows]], rows=rows,
+                               current_label_ids=dataset.label_ids[rows])
 
 
 @dataclass(frozen=True)
@@ -128,6 +140,10 @@ class AnticipationEvaluation:
     step_times_s : ndarray, shape (F,)
     fit_s : float or None
         Training seconds of a direct model.
+    labels_possible : ndarray of int64, shape (S,), optional
+        How many labels the method could rank at each step (the labels of its sampled
+        trajectories; a direct model's known labels; 1 for the true label carried forward):
+        top-k means little where it is at most k.
     """
 
     name: str
@@ -146,15 +162,65 @@ class AnticipationEvaluation:
     ranked_poses: FloatArray
     step_times_s: FloatArray
     fit_s: float | None = None
+    labels_possible: IntArray | None = None
+
+    @property
+    def top1_ids(self) -> IntArray:
+        """The best label of each step (the background where nothing was ranked)."""
+        out: IntArray = np.where(self.ranked_ids[:, 0] >= 0, self.ranked_ids[:, 0], self.vocabulary.background_id)
+        return out
 
     @property
     def top1(self) -> FrameMetrics:
-        predicted = np.where(self.ranked_ids[:, 0] >= 0, self.ranked_ids[:, 0], self.vocabulary.background_id)
-        return frame_metrics(self.true_ids, predicted, len(self.vocabulary))
+        return frame_metrics(self.true_ids, self.top1_ids, len(self.vocabulary))
 
-    def top_k_accuracy(self, *, trajectories: bool = False) -> float:
+    @property
+    def top1_on_changes(self) -> FrameMetrics:
+        """Per-class and macro F1 of the top-1 on the change samples (the label changes within the horizon)."""
+        changes = self.samples.changes
+        return frame_metrics(self.true_ids[changes], self.top1_ids[changes], len(self.vocabulary))
+
+    def top_k_accuracy(self, *, trajectories: bool = False, changes_only: bool = False) -> float:
         ranked = self.trajectory_ranked_ids if trajectories else self.ranked_ids
-        return float(np.mean(np.any(ranked == self.true_ids[:, None], axis=1))) if self.true_ids.size else 0.0
+        hits = np.any(ranked == self.true_ids[:, None], axis=1)
+        if changes_only:
+            hits = hits[self.samples.changes]
+        return float(np.mean(hits)) if hits.size else 0.0
+
+    def mean_labels_possible(self) -> float:
+        """The mean number of labels the method could rank per step (NaN when unknown)."""
+        if self.labels_possible is None or not self.labels_possible.size:
+            return float("nan")
+        return float(np.mean(self.labels_possible))
+
+    def lead_times_s(self) -> FloatArray:
+        """How long before each segment start the method already ranked the new label first, seconds.
+
+        A segment start is a step whose true label now differs from the previous step's of the
+        same session (one step period earlier). Its lead is the time from the earliest step of
+        the unbroken run of steps just before it whose top-1 is the new label, to the start; 0
+        where the step just before did not rank it first. One value per segment start.
+        """
+        current = self.samples.current_label_ids
+        if current is None or current.size < 2:
+            return np.zeros(0)
+        times, sessions, top1 = self.samples.times_s, self.samples.session_ids, self.top1_ids
+        period = float(np.median(np.diff(times))) if times.size > 1 else 1.0
+        follows = (sessions[1:] == sessions[:-1]) & np.isclose(np.diff(times), period, rtol=1e-3)
+        leads = []
+        for i in np.flatnonzero(follows & (current[1:] != current[:-1])) + 1:
+            new, j = current[i], i
+            while j > 0 and follows[j - 1] and top1[j - 1] == new and current[j - 1] != new:
+                j -= 1
+            leads.append(times[i] - times[j])
+        return np.asarray(leads, dtype=np.float64)
+
+    def median_lead_s(self) -> tuple[float, float]:
+        """The median lead of the segment starts the method anticipated (NaN for none), and their share."""
+        leads = self.lead_times_s()
+        ahead = leads[leads > 0]
+        return (float(np.median(ahead)) if ahead.size else float("nan"),
+                float(ahead.size / leads.size) if leads.size else float("nan"))
 
     def latency_ms(self) -> dict[str, float]:
         ms = 1000.0 * self.latency_s
@@ -163,6 +229,8 @@ class AnticipationEvaluation:
     def to_dict(self) -> dict[str, Any]:
         """The JSON of `hara anticipate` and `hara demo`."""
         top1 = self.top1.to_dict(self.vocabulary)
+        changes = self.top1_on_changes.to_dict(self.vocabulary)
+        lead, anticipated = self.median_lead_s()
         return {
             "method": self.method,
             "horizon_s": self.horizon_s,
@@ -173,9 +241,20 @@ class AnticipationEvaluation:
             "top1_macro_f1": top1["macro_f1"],
             "per_class_f1": top1["per_class_f1"],
             "n_samples": int(self.true_ids.size),
+            "change_samples": int(self.samples.changes.sum()),
+            "change_top3_accuracy": self.top_k_accuracy(changes_only=True),
+            "change_top1_accuracy": changes["accuracy"],
+            "change_top1_macro_f1": changes["macro_f1"],
+            "labels_possible": _finite_or_none(self.mean_labels_possible()),
+            "median_lead_s": _finite_or_none(lead),
+            "anticipated_starts": _finite_or_none(anticipated),
             "mean_trajectories": float(self.trajectories_per_step.mean()) if self.true_ids.size else 0.0,
             "latency_ms": self.latency_ms(),
         } | ({} if self.fit_s is None else {"fit_s": self.fit_s})
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if np.isfinite(value) else None
 
 
 @contextmanager
@@ -233,7 +312,7 @@ def evaluate_sampled(anticipator: Anticipator, validation: Dataset, *, name: str
                                   trajectory_ranked_ids=by_trajectory, latency_s=latency,
                                   trajectories_per_step=counts, samples=samples, ranked_scores=kept.scores,
                                   ranked_objects=kept.objects, ranked_joints=kept.joints, ranked_poses=kept.poses,
-                                  step_times_s=anticipator.times_s)
+                                  step_times_s=anticipator.times_s, labels_possible=kept.labels_possible)
 
 
 def direct_training_set(train: Dataset, horizon_s: float) -> Dataset:
@@ -275,20 +354,79 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
                                   trajectories_per_step=np.zeros(len(samples), dtype=np.int64), samples=samples,
                                   ranked_scores=ranked_scores, ranked_objects=none, ranked_joints=none.copy(),
                                   ranked_poses=np.full((len(samples), top_k, steps.size, 7), np.nan),
-                                  step_times_s=steps, fit_s=fit_s)
+                                  step_times_s=steps, fit_s=fit_s,
+                                  labels_possible=np.full(len(samples), model.classes_.size, dtype=np.int64))
+
+
+def evaluate_persistence(validation: Dataset, *, horizon_s: float = DEFAULT_HORIZON_S, top_k: int = DEFAULT_TOP_K,
+                         rate_hz: float = ANTICIPATION_RATE_HZ, samples: AnticipationSamples | None = None,
+                         recognizer: Recognizer | None = None, threads: int | None = 1) -> AnticipationEvaluation:
+    """The baselines that anticipate nothing: the label now carried forward ``horizon_s``.
+
+    Without ``recognizer``, the true label now (one label per step: an upper bound of "it stays
+    as it is"); with it, what a robot without anticipation has: the recognizer's labels now,
+    ranked by its scores (arg-max, no smoothing), from the live window of each step.
+    """
+    samples = samples or anticipation_samples(validation, horizon_s=horizon_s, rate_hz=rate_hz)
+    count = len(samples)
+    ranked = np.full((count, top_k), -1, dtype=np.int64)
+    ranked_scores = np.full((count, top_k), np.nan)
+    latency = np.zeros(count)
+    if recognizer is None:
+        if samples.current_label_ids is None:
+            raise HaraInputError("Persistence needs each sample's label now; these samples do not carry it.")
+        ranked[:, 0] = samples.current_label_ids
+        ranked_scores[:, 0] = 1.0
+        name, possible = "persistence (the true label now)", np.ones(count, dtype=np.int64)
+    else:
+        sessions = _Sessions(validation)
+        with limited_threads(threads):
+            for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
+                recording = sessions.get(int(session))
+                start = time.perf_counter()
+                scores = recognize(recognizer, live_window(recording, float(t), recognizer), [float(t)]).scores[0]
+                latency[i] = time.perf_counter() - start
+                ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
+                ranked_scores[i] = scores[ranked[i]]
+        name = f"persistence (the label {recognizer.name} recognizes now)"
+        possible = np.full(count, recognizer.classes_.size, dtype=np.int64)
+    none = np.full((count, top_k), -1, dtype=np.int64)
+    steps = future_times(horizon_s)
+    return AnticipationEvaluation(name=name, method="persistence", vocabulary=validation.vocabulary,
+                                  horizon_s=horizon_s, true_ids=samples.future_label_ids, ranked_ids=ranked,
+                                  trajectory_ranked_ids=ranked.copy(), latency_s=latency,
+                                  trajectories_per_step=np.zeros(count, dtype=np.int64), samples=samples,
+                                  ranked_scores=ranked_scores, ranked_objects=none, ranked_joints=none.copy(),
+                                  ranked_poses=np.full((count, top_k, steps.size, 7), np.nan), step_times_s=steps,
+                                  labels_possible=possible)
 
 
 def anticipation_table(evaluations: Sequence[AnticipationEvaluation]) -> str:
-    """Markdown in the shape of thesis Table 6.2, with latency percentiles."""
+    """Markdown in the shape of thesis Table 6.2, with the change samples, lead times and latency percentiles.
+
+    Columns: top-k accuracy and the mean number of labels the method could rank (top-k is
+    trivial where that is at most k), top-1 macro F1, the same two on the change samples (the
+    label ``horizon`` later differs from the label now: where anticipation is tested), the
+    median lead before a segment start of the starts it ranked first ahead (and their share),
+    per-class F1 of the top-1, and latency.
+    """
     if not evaluations:
         return ""
     names = evaluations[0].vocabulary.names
-    lines = ["| scorer | top-3 acc. | top-1 macro F1 | " + " | ".join(names) + " | p50 ms | p95 ms | p99 ms |",
-             "|---|---|---|" + "---|" * len(names) + "---|---|---|"]
+    k = evaluations[0].ranked_ids.shape[1]
+    changes = int(evaluations[0].samples.changes.sum())
+    lines = [f"| scorer | top-{k} acc. | labels possible | top-1 macro F1 | changes ({changes}): top-{k} | "
+             "changes: top-1 macro F1 | lead s (share) | " + " | ".join(names) + " | p50 ms | p95 ms | p99 ms |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(names) + "---|---|---|"]
     for result in evaluations:
         top1 = result.top1
         cells = " | ".join(f"{v:.2f}" if here else "—" for v, here in zip(top1.f1, top1.present, strict=True))
         latency = result.latency_ms()
-        lines.append(f"| {result.name} | {result.top_k_accuracy():.3f} | {top1.macro_f1:.3f} | {cells} | "
-                     f"{latency['p50']:.1f} | {latency['p95']:.1f} | {latency['p99']:.1f} |")
+        possible = result.mean_labels_possible()
+        lead, share = result.median_lead_s()
+        lead_cell = "—" if not np.isfinite(share) else (f"{lead:.1f} ({100 * share:.0f} %)" if share > 0 else "0 (0 %)")
+        lines.append(f"| {result.name} | {result.top_k_accuracy():.3f} | "
+                     f"{'—' if not np.isfinite(possible) else f'{possible:.1f}'} | {top1.macro_f1:.3f} | "
+                     f"{result.top_k_accuracy(changes_only=True):.3f} | {result.top1_on_changes.macro_f1:.3f} | "
+                     f"{lead_cell} | {cells} | {latency['p50']:.1f} | {latency['p95']:.1f} | {latency['p99']:.1f} |")
     return "\n".join(lines)

@@ -10,6 +10,7 @@ matrix of the top-1 per row (thesis Figure 6.6) and a picture of one anticipatio
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -28,6 +29,7 @@ from hara.evaluation.anticipation import (
     anticipation_table,
     direct_training_set,
     evaluate_direct,
+    evaluate_persistence,
     evaluate_sampled,
 )
 from hara.models.base import Recognizer, create
@@ -93,6 +95,12 @@ def run_anticipation(
             libraries[horizon_s] = MotionLibrary.from_dataset(split.train, future_times(horizon_s), horizon_s)
         return libraries[horizon_s]
 
+    # The baselines that anticipate nothing: the label now carried forward (the true one, and
+    # the first scorer's recognition: what a robot without anticipation has).
+    rows.append(evaluate_persistence(split.validation, horizon_s=horizon_s, top_k=top_k, samples=samples))
+    if scorers:
+        rows.append(evaluate_persistence(split.validation, horizon_s=horizon_s, top_k=top_k, samples=samples,
+                                         recognizer=scorers[0]))
     for model in scorers:
         anticipator = Anticipator(model, horizon_s=horizon_s, top_k=top_k, sampler_map=sampler_map)
         if anticipator.uncovered:
@@ -198,7 +206,7 @@ def write_anticipation_report(out_dir: str | Path, rows: Sequence[AnticipationEv
                             if r.method == "sampled") + "."]
     figures = []
     for row in rows:
-        slug = row.name.replace(" + ", "_").replace(" ", "_")
+        slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", row.name.replace(" + ", "_")).strip("_")  # a plain file name
         png = out / f"anticipation_confusion_{slug}.png"
         plot_confusion(row.top1.confusion, row.vocabulary, png,
                        title=f"{row.name}: top-1 macro F1 {row.top1.macro_f1:.3f}")

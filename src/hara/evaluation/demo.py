@@ -69,13 +69,20 @@ class DemoOutcome:
         if not rows:
             return ""
         several = len(self.results["seeds"]) > 1
-        lines = ["| scorer | top-3 accuracy | top-1 macro F1 | p50 ms | p95 ms | p99 ms |",
-                 "|---|---|---|---|---|---|"]
+        lines = ["| scorer | top-3 accuracy | labels possible | top-1 macro F1 | changes: top-3 | "
+                 "changes: top-1 macro F1 | lead s (share) | p50 ms | p95 ms | p99 ms |",
+                 "|---|---|---|---|---|---|---|---|---|---|"]
         for name, entry in rows.items():
-            top3, top1 = (f"{entry[key]:.3f}" + (f" ± {entry[key + '_std']:.3f}" if several else "")
-                          for key in ("top3_accuracy", "top1_macro_f1"))
+            top3, top1, change3, change1 = (
+                f"{entry[key]:.3f}" + (f" ± {entry[key + '_std']:.3f}" if several else "")
+                for key in ("top3_accuracy", "top1_macro_f1", "change_top3_accuracy", "change_top1_macro_f1"))
             latency = entry["latency_ms"]
-            lines.append(f"| {name} | {top3} | {top1} | {latency['p50']:.1f} | {latency['p95']:.1f} | "
+            possible = entry.get("labels_possible")
+            lead, share = entry.get("median_lead_s"), entry.get("anticipated_starts")
+            lead_cell = "—" if share is None else (f"{lead:.1f} ({100 * share:.0f} %)" if lead is not None
+                                                   else "0 (0 %)")
+            lines.append(f"| {name} | {top3} | {'—' if possible is None else f'{possible:.1f}'} | {top1} | "
+                         f"{change3} | {change1} | {lead_cell} | {latency['p50']:.1f} | {latency['p95']:.1f} | "
                          f"{latency['p99']:.1f} |")
         return "\n".join(lines)
 
@@ -135,10 +142,12 @@ def _mean_anticipation(entries: Sequence[dict[str, Any]]) -> dict[str, Any]:
     first = entries[0]
     out: dict[str, Any] = {"method": first["method"], "horizon_s": first["horizon_s"], "top_k": first["top_k"]}
     for key in ("top3_accuracy", "top3_accuracy_trajectories", "top1_accuracy", "top1_macro_f1",
-                "mean_trajectories"):
+                "mean_trajectories", "change_top3_accuracy", "change_top1_accuracy", "change_top1_macro_f1"):
         values = np.array([e[key] for e in entries])
         out[key] = float(values.mean())
         out[f"{key}_std"] = float(values.std())
+    for key in ("labels_possible", "median_lead_s", "anticipated_starts", "change_samples"):
+        out[key] = _mean_of([e[key] for e in entries], np.mean)
     out["per_class_f1"] = {k: _mean_of([e["per_class_f1"][k] for e in entries], np.mean)
                            for k in first["per_class_f1"]}
     out["latency_ms"] = {k: float(np.mean([e["latency_ms"][k] for e in entries])) for k in first["latency_ms"]}
