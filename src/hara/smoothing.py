@@ -15,6 +15,7 @@ is their arg-max.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -23,6 +24,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from hara.errors import HaraInputError
+from hara.jit import compiled_or_reference, kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -98,11 +100,51 @@ def _log_normalized(log_values: FloatArray) -> FloatArray:
     return log_values - (peak + np.log(np.sum(np.exp(log_values - peak))))
 
 
+@kernel
+def forward_step_kernel(log_posterior, has_past, log_emission, log_transition, log_initial):  # type: ignore[no-untyped-def]
+    """The forward filter's log posterior (L,) after one more sample (see :func:`forward_step`).
+
+    ``log_posterior`` (L,) is the previous step's, read only when ``has_past``; otherwise
+    the start probabilities ``log_initial`` are the prior.
+    """
+    labels = log_emission.size
+    joint = np.empty(labels)
+    if has_past:
+        for to in range(labels):
+            peak = log_posterior[0] + log_transition[0, to]
+            for source in range(1, labels):
+                value = log_posterior[source] + log_transition[source, to]
+                if value > peak or math.isnan(value):
+                    peak = value
+            total = 0.0
+            for source in range(labels):
+                total += math.exp(log_posterior[source] + log_transition[source, to] - peak)
+            joint[to] = peak + math.log(total) + log_emission[to]
+    else:
+        for to in range(labels):
+            joint[to] = log_initial[to] + log_emission[to]
+    peak = joint[0]
+    for to in range(1, labels):
+        if joint[to] > peak or math.isnan(joint[to]):
+            peak = joint[to]
+    out = np.empty(labels)
+    if not math.isfinite(peak):  # nothing is possible: forget
+        out[:] = -math.log(labels)
+        return out
+    total = 0.0
+    for to in range(labels):
+        total += math.exp(joint[to] - peak)
+    shift = peak + math.log(total)
+    for to in range(labels):
+        out[to] = joint[to] - shift
+    return out
+
+
 def forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log_transition: FloatArray,
                  log_initial: FloatArray) -> FloatArray:
     """One step of the forward filter: the log posterior (L,) over labels after one more sample.
 
-    Compiled (:func:`hara.models.compiled.forward_step`), or :func:`reference_forward_step`
+    Compiled (:func:`forward_step_kernel`), or :func:`reference_forward_step`
     where kernels are off (they agree within 1e-12). The offline :func:`forward` and the
     online :meth:`OnlineSmoother.step` both take this step, so they agree bit for bit.
 
@@ -115,19 +157,15 @@ def forward_step(log_posterior: FloatArray | None, log_emission: FloatArray, log
         ``[from, to]``.
     log_initial : ndarray, shape (L,)
     """
-    # Imported here: hara.models imports this module, and numba takes half a second to import.
-    from hara.jit import compiled_or_reference
-    from hara.models import compiled
-
     def run_compiled() -> FloatArray:
         past = log_initial if log_posterior is None else log_posterior
-        out: FloatArray = compiled.forward_step(np.ascontiguousarray(past, dtype=np.float64), log_posterior is not None,
+        out: FloatArray = forward_step_kernel(np.ascontiguousarray(past, dtype=np.float64), log_posterior is not None,
                                                 np.ascontiguousarray(log_emission, dtype=np.float64),
                                                 np.ascontiguousarray(log_transition, dtype=np.float64),
                                                 np.ascontiguousarray(log_initial, dtype=np.float64))
         return out
 
-    return compiled_or_reference("forward_step", run_compiled,
+    return compiled_or_reference("forward_step_kernel", run_compiled,
                                  lambda: reference_forward_step(log_posterior, log_emission, log_transition, log_initial))
 
 

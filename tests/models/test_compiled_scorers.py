@@ -18,6 +18,7 @@ from sklearn.ensemble import HistGradientBoostingClassifier
 from threadpoolctl import threadpool_limits
 
 import hara.jit
+import hara.smoothing
 from hara.models import compiled, create
 from hara.models.kernels import KernelExpansion, ovo_pair_weights, ovr_shape, reference_ovr_shape
 from hara.models.svm import calibrated_probabilities, reference_calibrated_probabilities
@@ -273,12 +274,17 @@ def _cases():
          lambda: reference_ovr_shape(decisions, first, second, 4)),
         ("platt_probabilities", lambda: calibrated_probabilities(scores, a, b),
          lambda: reference_calibrated_probabilities(scores, a, b)),
-        ("forward_step", lambda: forward_step(past, emission, transition, initial),
+        ("forward_step_kernel", lambda: forward_step(past, emission, transition, initial),
          lambda: reference_forward_step(past, emission, transition, initial)),
     ]
 
 
 CASES = _cases()
+
+
+def _home(name: str) -> object:
+    """The module a kernel lives in (the forward step in smoothing, below the models)."""
+    return hara.smoothing if name == "forward_step_kernel" else compiled
 
 
 @pytest.mark.parametrize(("name", "call", "reference"), CASES, ids=[case[0] for case in CASES])
@@ -287,7 +293,7 @@ def test_hara_compiled_0_runs_the_reference(name, call, reference, monkeypatch):
         raise AssertionError(f"the kernel {name} ran although HARA_COMPILED=0")
 
     monkeypatch.setenv(hara.jit.ENVIRONMENT_VARIABLE, "0")
-    monkeypatch.setattr(compiled, name, refuse)
+    monkeypatch.setattr(_home(name), name, refuse)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the switch is no failure: nothing to warn about
         np.testing.assert_array_equal(call(), reference())
@@ -303,7 +309,7 @@ def test_a_kernel_that_does_not_compile_falls_back_to_the_reference_warned_once(
 
     monkeypatch.setenv(hara.jit.ENVIRONMENT_VARIABLE, "1")
     monkeypatch.setattr(hara.jit, "_failed", {})  # restored after the test: no failure leaks into others
-    monkeypatch.setattr(compiled, name, fail)
+    monkeypatch.setattr(_home(name), name, fail)
     with pytest.warns(hara.jit.CompileWarning, match=f"the compiled kernel '{name}' does not compile on this machine") \
             as caught:
         first = call()
@@ -317,8 +323,8 @@ def test_a_kernel_that_does_not_compile_falls_back_to_the_reference_warned_once(
 
 
 def test_every_kernel_releases_the_gil_and_is_cached():
-    kernels = [getattr(compiled, name) for name in ("tree_raw_scores", "rbf_decisions", "ovr_scores",
-                                                    "platt_probabilities", "forward_step")]
+    kernels = [getattr(_home(name), name) for name in ("tree_raw_scores", "rbf_decisions", "ovr_scores",
+                                                       "platt_probabilities", "forward_step_kernel")]
     for dispatcher in kernels:
         assert dispatcher.targetoptions["nogil"] is True
         assert dispatcher.targetoptions["fastmath"] is False

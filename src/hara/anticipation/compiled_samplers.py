@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from hara.anticipation.sampler_config import ACTIVITIES_OF_PROPERTY, SIDE_FACES, SamplerConfig, curve_parameter
 from hara.anticipation.sampler_kernels import (
     DEG,
     drink_ends,
@@ -48,7 +49,6 @@ from hara.features.heatmaps import HEATMAP_RANGE_M, box_cells
 from hara.jit import compiled_or_reference, enabled
 
 if TYPE_CHECKING:
-    from hara.anticipation.samplers import SamplerConfig
     from hara.anticipation.state import Candidate, SceneState
     from hara.scene import Scene
 
@@ -103,8 +103,6 @@ def _cells(sizes: FloatArray, faces: tuple[str, ...]) -> tuple[IntArray, FloatAr
 
 def sampler_constants(scene: Scene) -> SamplerConstants:
     """The :class:`SamplerConstants` of ``scene`` (use through :func:`scene_constants`)."""
-    from hara.anticipation.samplers import ACTIVITIES_OF_PROPERTY, OBJECT_SAMPLERS, SIDE_FACES
-
     def indices(prop: str) -> IntArray:
         return np.array(scene.with_properties(prop), dtype=np.int64)
 
@@ -129,7 +127,7 @@ def sampler_constants(scene: Scene) -> SamplerConstants:
         pourto=indices("pourto"), scrubbable=indices("scrubbable"),
         is_plane=tuple(o.has("plane") for o in scene.objects), is_scrubber=tuple(o.has("scrubber") for o in scene.objects),
         container_elevation_deg=tuple(elevation), lids=lids,
-        samplers=tuple(tuple((prop, ACTIVITIES_OF_PROPERTY[prop]) for prop in OBJECT_SAMPLERS if o.has(prop))
+        samplers=tuple(tuple((prop, ACTIVITIES_OF_PROPERTY[prop]) for prop in ACTIVITIES_OF_PROPERTY if o.has(prop))
                        for o in scene.objects))
 
 
@@ -139,8 +137,6 @@ def _curve(times: FloatArray, horizon_s: float, scrub_points: int) -> tuple[Floa
     key = (float(horizon_s), int(scrub_points), times.tobytes())
     curve = _CURVES.get(key)
     if curve is None:
-        from hara.anticipation.samplers import curve_parameter
-
         s = curve_parameter(times, horizon_s)
         curve = (s, np.ascontiguousarray(bernstein_basis(s)), np.linspace(0.0, horizon_s, scrub_points + 1),
                  np.full((1, times.size, 7), np.nan))

@@ -22,7 +22,8 @@ when the kernels are off (``HARA_COMPILED=0``) or do not compile (:func:`hara.ji
 * :func:`ovr_scores`, :func:`platt_probabilities` — one-vs-rest shaping of one-vs-one
   decisions and the Platt sigmoids (:func:`hara.models.kernels.ovr_shape`,
   :func:`hara.models.svm.calibrated_probabilities`); the shaping matches bit for bit.
-* :func:`forward_step` — one step of the HMM's forward filter (:func:`hara.smoothing.forward_step`).
+
+The HMM's forward step is :func:`hara.smoothing.forward_step_kernel` (smoothing lies below the models).
 """
 
 from __future__ import annotations
@@ -193,44 +194,4 @@ def platt_probabilities(scores, a, b):  # type: ignore[no-untyped-def]
             total += value
         for k in range(classes):
             out[sample, k] = out[sample, k] / total if total != 0 else 1.0 / classes
-    return out
-
-
-@kernel
-def forward_step(log_posterior, has_past, log_emission, log_transition, log_initial):  # type: ignore[no-untyped-def]
-    """The forward filter's log posterior (L,) after one more sample (see :func:`hara.smoothing.forward_step`).
-
-    ``log_posterior`` (L,) is the previous step's, read only when ``has_past``; otherwise
-    the start probabilities ``log_initial`` are the prior.
-    """
-    labels = log_emission.size
-    joint = np.empty(labels)
-    if has_past:
-        for to in range(labels):
-            peak = log_posterior[0] + log_transition[0, to]
-            for source in range(1, labels):
-                value = log_posterior[source] + log_transition[source, to]
-                if value > peak or math.isnan(value):
-                    peak = value
-            total = 0.0
-            for source in range(labels):
-                total += math.exp(log_posterior[source] + log_transition[source, to] - peak)
-            joint[to] = peak + math.log(total) + log_emission[to]
-    else:
-        for to in range(labels):
-            joint[to] = log_initial[to] + log_emission[to]
-    peak = joint[0]
-    for to in range(1, labels):
-        if joint[to] > peak or math.isnan(joint[to]):
-            peak = joint[to]
-    out = np.empty(labels)
-    if not math.isfinite(peak):  # nothing is possible: forget
-        out[:] = -math.log(labels)
-        return out
-    total = 0.0
-    for to in range(labels):
-        total += math.exp(joint[to] - peak)
-    shift = peak + math.log(total)
-    for to in range(labels):
-        out[to] = joint[to] - shift
     return out
