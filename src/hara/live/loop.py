@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -189,7 +190,11 @@ class LiveLoop:
         self._next_step = 0
         self._next_anticipation = 0
         self._last_anticipation = -1
-        self._worker: NewestOnlyWorker[_AnticipationJob, tuple[AnticipationMessage, _AnticipationJob]] | None = None
+        self._worker: NewestOnlyWorker[_AnticipationJob, int] | None = None
+        # The anticipation thread publishes its messages itself, the moment they are done (waiting for
+        # the loop's thread to come round cost up to a poll and a recognition step); a ZeroMQ socket may
+        # be used from several threads one at a time, which this lock makes sure of.
+        self._publish_lock = threading.Lock()
         if anticipator is not None and anticipate_in_thread:
             self._worker = NewestOnlyWorker(self._anticipate_job, name="hara-live-anticipation")
         self._started_s = clock()
@@ -277,10 +282,14 @@ class LiveLoop:
         last = self._last_due(until_s, self.rate_hz)
         if final and math.isfinite(until_s):
             last = max(last, math.floor((until_s - self.first_frame_s) * self.rate_hz + 1e-6))
+        if self.anticipator is not None and self._worker is not None:
+            # Hand the anticipation step to its thread first: it runs while this one recognizes.
+            published += self._run_grid(self._last_due(until_s, self.anticipation_rate_hz), anticipation=True,
+                                        final=final)
         published += self._run_grid(last, anticipation=False, final=final)
-        if self.anticipator is not None:
-            last = self._last_due(until_s, self.anticipation_rate_hz)
-            published += self._run_grid(last, anticipation=True, final=final)
+        if self.anticipator is not None and self._worker is None:
+            published += self._run_grid(self._last_due(until_s, self.anticipation_rate_hz), anticipation=True,
+                                        final=final)
         return published
 
     def _run_grid(self, last: int, *, anticipation: bool, final: bool) -> int:
@@ -391,16 +400,10 @@ class LiveLoop:
             self.anticipation.skipped += 1  # the waiting step it replaced
 
     def _collect_anticipations(self) -> int:
-        """Publish what the anticipation thread finished (on this thread: sockets are not thread-safe)."""
+        """How many messages the anticipation thread published since the last call (and what it raised, raised here)."""
         if self._worker is None:
             return 0
-        done = self._worker.results()
-        for message, job in done:
-            skipped = message.step - self._last_anticipation - 1 if self._last_anticipation >= 0 else message.step
-            self._last_anticipation = message.step
-            self._send(dataclasses.replace(message, skipped=max(skipped, 0)), self.anticipation, job.completed_s,
-                       job.frame_arrival_s, job.stages_s)
-        return len(done)
+        return len(self._worker.results())
 
     def _anticipation_message(self, job: _AnticipationJob) -> AnticipationMessage:
         """One anticipation step (on whichever thread runs it: it reads only the job and the anticipator)."""
@@ -421,8 +424,15 @@ class LiveLoop:
             horizon_s=self.anticipator.horizon_s, futures=futures, inputs=self._inputs(window, time_s),
             skipped=job.skipped, latency_ms=(self.clock() - completed) * 1000.0)
 
-    def _anticipate_job(self, job: _AnticipationJob) -> tuple[AnticipationMessage, _AnticipationJob]:
-        return self._anticipation_message(job), job
+    def _anticipate_job(self, job: _AnticipationJob) -> int:
+        """One step on the anticipation thread, published from there; 1."""
+        message = self._anticipation_message(job)
+        with self._publish_lock:
+            skipped = message.step - self._last_anticipation - 1 if self._last_anticipation >= 0 else message.step
+            self._last_anticipation = message.step
+        self._send(dataclasses.replace(message, skipped=max(skipped, 0)), self.anticipation, job.completed_s,
+                   job.frame_arrival_s, job.stages_s)
+        return 1
 
     def warm_up(self) -> float:
         """Compile the kernels a step runs (or load them from numba's cache) before frames arrive; seconds taken.
@@ -459,13 +469,14 @@ class LiveLoop:
 
     def _send(self, message: Message, counts: StreamCounts, completed_s: float, frame_arrival_s: float,
               stages_s: Mapping[str, float]) -> None:
-        started = self.clock()
-        if self.publish is not None and self.publish(message) is False:
-            self.unsent += 1
-        done = self.clock()
-        for stage, seconds in stages_s.items():
-            counts.stage(stage).add(seconds * 1000.0)
-        counts.stage("publish").add((done - started) * 1000.0)
+        with self._publish_lock:
+            started = self.clock()
+            if self.publish is not None and self.publish(message) is False:
+                self.unsent += 1
+            done = self.clock()
+            for stage, seconds in stages_s.items():
+                counts.stage(stage).add(seconds * 1000.0)
+            counts.stage("publish").add((done - started) * 1000.0)
         counts.published += 1
         counts.latency.add((done - completed_s) * 1000.0)
         counts.delay.add((done - frame_arrival_s) * 1000.0)
@@ -498,8 +509,9 @@ class LiveLoop:
     def publish_status(self, **sources: object) -> StatusMessage:
         """Make the status (see :meth:`status`) and publish it."""
         message = self.status(**sources)  # type: ignore[arg-type]
-        if self.publish is not None and self.publish(message) is False:
-            self.unsent += 1
+        with self._publish_lock:
+            if self.publish is not None and self.publish(message) is False:
+                self.unsent += 1
         self.status_published += 1
         return message
 
