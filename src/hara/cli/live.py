@@ -72,7 +72,7 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
                publish: Callable[[Any], bool], smooth: str, rate_hz: float, anticipation_rate_hz: float,
                horizon_s: float, gaze_wait_s: float, gaze_timeout_s: float, expects_gaze: bool, catch_up: bool,
                clock: Callable[[], float], start_time_unix: float, view: dict[str, Any] | None = None,
-               sampler_map: Any = None) -> LiveLoop:
+               sampler_map: Any = None, anticipation_thread: bool = False) -> LiveLoop:
     from hara.anticipation import Anticipator
     from hara.live.loop import LiveLoop, check_model_fits
 
@@ -87,7 +87,8 @@ def _make_loop(recognizer: Recognizer, scorer: Recognizer, fallback: Recognizer 
                     anticipator=anticipator, anticipation_rate_hz=anticipation_rate_hz or 1.0, publish=publish,
                     fallback=fallback, fallback_smoother=_smoother(fallback, smooth), gaze_timeout_s=gaze_timeout_s,
                     gaze_wait_s=gaze_wait_s, expects_gaze=expects_gaze, catch_up=catch_up,
-                    anticipate_in_thread=not catch_up, clock=clock, start_time_unix=start_time_unix)
+                    anticipate_in_thread=anticipation_thread and not catch_up, clock=clock,
+                    start_time_unix=start_time_unix)
     seconds = loop.warm_up()
     if seconds >= 1.0:
         say(f"Compiled hara's kernels in {seconds:.1f} s (the first run on this machine; later runs load them from "
@@ -203,6 +204,10 @@ def _without_nan(value: Any) -> Any:
               help="How far ahead to anticipate, seconds.")
 @click.option("--smooth", type=click.Choice(["online", "none"]), default="online", show_default=True,
               help="Label by the HMM's forward filter (online) or by the arg-max of the scores (none).")
+@click.option("--anticipation-thread", "anticipation_thread", is_flag=True,
+              help="Anticipate on a thread of its own (for scorers slower than the recognition period, e.g. "
+                   "lstm_structural or a thesis-size SVM); by default each anticipation step runs right after "
+                   "the recognition step of its time, which is quicker with compiled scorers.")
 @click.option("--gaze-wait", "gaze_wait_s", type=click.FloatRange(min=0.0), default=0.1, show_default=True,
               help="Seconds of motion capture a step waits for the gaze after it (late gaze; 0: no waiting).")
 @click.option("--fallback-model", "fallback_file", type=click.Path(path_type=Path), default=None,
@@ -228,7 +233,8 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
          lsl_names: tuple[str, ...], pupil_address: str | None, simulate: bool, minutes: float, seed: int, scene_file: Path | None,
          command_port: int, data_port: int, local_ip: str, natnet_version: str, connect_timeout: float,
          min_confidence: float, address: str, use_json: bool, high_water_mark: int, wait_s: float, rate_hz: float,
-         anticipation_rate_hz: float, horizon_s: float, smooth: str, gaze_wait_s: float, fallback_file: Path | None,
+         anticipation_rate_hz: float, horizon_s: float, anticipation_thread: bool, smooth: str, gaze_wait_s: float,
+         fallback_file: Path | None,
          gaze_timeout_s: float, duration_s: float | None, rerun: bool, rerun_save: Path | None,
          record_path: Path | None, force: bool,
          stats_path: Path | None, sampler_map_path: Path | None, quiet: bool) -> None:
@@ -268,7 +274,8 @@ def live(model_files: tuple[Path, ...], replay_path: Path | None, speed: float, 
                                                               else "simulated")
     options = {"smooth": smooth, "rate_hz": rate_hz, "anticipation_rate_hz": anticipation_rate_hz,
                "horizon_s": horizon_s, "gaze_wait_s": gaze_wait_s, "gaze_timeout_s": gaze_timeout_s,
-               "view": _view_options(rerun, rerun_save, force, name), "sampler_map": sampler_map}
+               "view": _view_options(rerun, rerun_save, force, name), "sampler_map": sampler_map,
+               "anticipation_thread": anticipation_thread}
     if not live_source:
         from hara.live.loop import check_model_fits
 
