@@ -333,18 +333,7 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
     The latency is per sample of one model call on the current inputs, features included.
     """
     samples = samples or anticipation_samples(validation, horizon_s=horizon_s, rate_hz=rate_hz)
-    sessions = _Sessions(validation)
-    ranked = np.full((len(samples), top_k), -1, dtype=np.int64)
-    latency = np.zeros(len(samples))
-    ranked_scores = np.full((len(samples), top_k), np.nan)
-    with limited_threads(threads):
-        for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
-            recording = sessions.get(int(session))
-            start = time.perf_counter()
-            scores = recognize(model, live_window(recording, float(t), model), [float(t)]).scores[0]
-            latency[i] = time.perf_counter() - start
-            ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
-            ranked_scores[i] = scores[ranked[i]]
+    ranked, ranked_scores, latency = _ranked_now(model, validation, samples, top_k, threads)
     none = np.full((len(samples), top_k), -1, dtype=np.int64)
     steps = future_times(horizon_s)
     return AnticipationEvaluation(name=name or f"direct {model.name}", method="direct",
@@ -356,6 +345,24 @@ def evaluate_direct(model: Recognizer, validation: Dataset, *, horizon_s: float 
                                   ranked_poses=np.full((len(samples), top_k, steps.size, 7), np.nan),
                                   step_times_s=steps, fit_s=fit_s,
                                   labels_possible=np.full(len(samples), model.classes_.size, dtype=np.int64))
+
+
+def _ranked_now(model: Recognizer, validation: Dataset, samples: AnticipationSamples, top_k: int,
+                threads: int | None) -> tuple[IntArray, FloatArray, FloatArray]:
+    """The ``top_k`` labels of ``model``'s scores at each sample, from its live window; their scores, and seconds."""
+    sessions = _Sessions(validation)
+    ranked = np.full((len(samples), top_k), -1, dtype=np.int64)
+    ranked_scores = np.full((len(samples), top_k), np.nan)
+    latency = np.zeros(len(samples))
+    with limited_threads(threads):
+        for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
+            recording = sessions.get(int(session))
+            start = time.perf_counter()
+            scores = recognize(model, live_window(recording, float(t), model), [float(t)]).scores[0]
+            latency[i] = time.perf_counter() - start
+            ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
+            ranked_scores[i] = scores[ranked[i]]
+    return ranked, ranked_scores, latency
 
 
 def evaluate_persistence(validation: Dataset, *, horizon_s: float = DEFAULT_HORIZON_S, top_k: int = DEFAULT_TOP_K,
@@ -379,15 +386,7 @@ def evaluate_persistence(validation: Dataset, *, horizon_s: float = DEFAULT_HORI
         ranked_scores[:, 0] = 1.0
         name, possible = "persistence (the true label now)", np.ones(count, dtype=np.int64)
     else:
-        sessions = _Sessions(validation)
-        with limited_threads(threads):
-            for i, (session, t) in enumerate(zip(samples.session_ids, samples.times_s, strict=True)):
-                recording = sessions.get(int(session))
-                start = time.perf_counter()
-                scores = recognize(recognizer, live_window(recording, float(t), recognizer), [float(t)]).scores[0]
-                latency[i] = time.perf_counter() - start
-                ranked[i] = np.argsort(-scores, kind="stable")[:top_k]
-                ranked_scores[i] = scores[ranked[i]]
+        ranked, ranked_scores, latency = _ranked_now(recognizer, validation, samples, top_k, threads)
         name = f"persistence (the label {recognizer.name} recognizes now)"
         possible = np.full(count, recognizer.classes_.size, dtype=np.int64)
     none = np.full((count, top_k), -1, dtype=np.int64)
