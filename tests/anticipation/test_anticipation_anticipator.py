@@ -288,3 +288,35 @@ def test_the_rollout_kernel_moves_objects_and_hands_as_the_reference_bit_for_bit
                 np.testing.assert_array_equal(moved_objects[k, :, trajectories.object_index[k]],
                                               trajectories.poses[k, columns])
     assert checked > 10
+
+
+@pytest.mark.parametrize("present", [(0, 1, 2, 3, 4), (1,)])  # (1,): a prior that saw one label only
+def test_labels_the_prior_or_the_scorer_never_saw_rank_below_those_they_saw(session, hgb, present):
+    import copy
+
+    from hara.anticipation.trajectories import Trajectories
+
+    names = hgb.vocabulary_.names
+    labels = len(names)
+    counts = np.zeros(labels)
+    counts[list(present)] = 100.0
+    belief = np.zeros(labels)  # a prior trained without the other labels gives them 0
+    belief[list(present)] = 1.0 / len(present)
+    prior = copy.copy(hgb)
+    prior.scores = lambda inputs: belief[None, :]  # type: ignore[method-assign]
+    anticipator = Anticipator(hgb, prior=prior, class_prior=counts)
+    times = future_times(1.0)
+    trajectories = Trajectories.concat([Trajectories.of(name, "nothing", -1, -1, times,
+                                                        np.full((1, times.size, 7), np.nan)) for name in names], times)
+    state = scene_state(session, 10.0)
+    own = np.full(labels, 0.5)
+    never_scored = labels - 1  # a label the scorer never saw either: its own score is 0
+    own[never_scored] = 0.0
+    weighed = anticipator._weighed(session, state, own, trajectories)
+    absent = [i for i in range(labels) if i not in present]
+    # Each label the prior saw: log 0.5 + log(1 / n) - log(1 / n); one it never saw keeps the floor, undivided.
+    np.testing.assert_allclose(weighed[list(present)], np.log(0.5))
+    np.testing.assert_allclose(weighed[[i for i in absent if i != never_scored]], np.log(0.5) + np.log(1e-6))
+    assert weighed[never_scored] == pytest.approx(2 * np.log(1e-6))
+    assert weighed[absent].max() < weighed[list(present)].min()
+    assert np.argsort(-weighed, kind="stable")[0] == present[0]

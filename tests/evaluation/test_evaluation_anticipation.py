@@ -167,3 +167,25 @@ def test_the_motion_library_replays_a_training_state_s_own_future(svm, sim_split
     np.testing.assert_allclose(trajectories.poses[0, -1, :3], later[obj, :3], atol=1e-4)
     with pytest.raises(HaraInputError, match="holds 1 s of motion"):
         library(state, np.random.default_rng(0), anticipator.times_s[:3], 0.3, anticipator.activities)
+
+
+def test_a_row_that_ranks_nothing_right_where_others_do_is_said():
+    from hara.evaluation.anticipation_report import silent_failures
+
+    truth = np.array([0, 1, 2, 1])
+    samples = AnticipationSamples(np.zeros(4, dtype=np.int64), np.arange(4.0), truth, np.arange(4))
+
+    def row(name: str, ranked: np.ndarray) -> AnticipationEvaluation:
+        return AnticipationEvaluation(
+            name=name, method="sampled", vocabulary=VOCABULARY, horizon_s=1.0, true_ids=truth, ranked_ids=ranked,
+            trajectory_ranked_ids=ranked, latency_s=np.zeros(4), trajectories_per_step=np.ones(4, dtype=np.int64),
+            samples=samples, ranked_scores=np.zeros(ranked.shape), ranked_objects=np.full(ranked.shape, -1),
+            ranked_joints=np.full(ranked.shape, -1), ranked_poses=np.full(ranked.shape + (2, 7), np.nan),
+            step_times_s=np.array([0.5, 1.0]))
+
+    good = row("a", np.array([[0, -1], [1, -1], [0, -1], [1, -1]]))  # 3 of 4
+    garbage = row("a x b prior", np.array([[1, 2], [0, 2], [1, 0], [0, 2]]))  # none
+    (line,) = silent_failures([good, garbage])
+    assert line == ("note: 'a x b prior' ranks the true label among its 2 best at none of the 4 steps, where 'a' "
+                    "does at 75 %: its parts do not fit together (check the labels each part was trained on)")
+    assert silent_failures([good]) == [] and silent_failures([garbage]) == []

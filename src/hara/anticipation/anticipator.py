@@ -162,7 +162,8 @@ class Anticipator:
         - log class_prior(y)``: the two models' evidence combined as independent, each
         with the label frequencies divided out once (no weight to tune).
     class_prior : array_like, shape (L,), optional
-        The label frequencies of the prior's training data (default: uniform).
+        The label frequencies of the prior's training data (default: uniform). A label of
+        frequency 0 (which the prior never saw) keeps the prior's floored belief undivided.
     sampler_map : SamplerMap, optional
         A lab's labels mapped onto the thesis's samplers (default: the thesis's labels by
         name). :attr:`uncovered` lists the labels no sampler stands for.
@@ -201,7 +202,12 @@ class Anticipator:
                 frequencies = np.asarray(class_prior, dtype=np.float64)
                 if frequencies.shape != (len(vocabulary),) or np.any(frequencies < 0) or frequencies.sum() <= 0:
                     raise HaraInputError(f"class_prior needs {len(vocabulary)} non-negative frequencies.")
-                self._log_class_prior = np.log(np.maximum(frequencies / frequencies.sum(), _PROBABILITY_FLOOR))
+                # A label the prior's data never shows has no frequency to divide out: the prior's
+                # (floored) belief in it stands, so it ranks low, as the prior alone ranks it.
+                # (Dividing the floor by the floor made such labels neutral: ahead of every label
+                # the prior believes less than its frequency, garbage on a lab's vocabulary.)
+                shares = frequencies / frequencies.sum()
+                self._log_class_prior = np.where(shares > 0, np.log(np.maximum(shares, _PROBABILITY_FLOOR)), 0.0)
 
     @property
     def uncovered(self) -> tuple[str, ...]:

@@ -138,7 +138,22 @@ def run_anticipation(
                                           class_prior=frequencies, sampler_map=sampler_map)
                 rows.append(evaluate_sampled(anticipator, split.validation, samples=samples, name=weighed,
                                              progress=bar(weighed)))
+    if say is not None:
+        for line in silent_failures(rows):
+            say(line)
     return rows
+
+
+def silent_failures(rows: Sequence[AnticipationEvaluation]) -> list[str]:
+    """A note for each row that ranks no step right (top-k) where another row does: garbage, not a result."""
+    right = [row for row in rows if row.top_k_accuracy() > 0]
+    if not right:
+        return []
+    best = max(right, key=lambda row: row.top_k_accuracy())
+    return [f"note: {row.name!r} ranks the true label among its {row.ranked_ids.shape[1]} best at none of the "
+            f"{row.true_ids.size} steps, where {best.name!r} does at {100 * best.top_k_accuracy():.0f} %: its "
+            "parts do not fit together (check the labels each part was trained on)"
+            for row in rows if row.top_k_accuracy() == 0 and row.true_ids.size]
 
 
 def results_json(rows: Sequence[AnticipationEvaluation]) -> dict[str, Any]:
