@@ -28,7 +28,24 @@ def test_features_warn_when_most_values_are_invalid(tmp_path, capsys):
     lines = err.strip().splitlines()
     assert len(lines) == 1
     assert lines[0].startswith(f"hara: warning: only {100 * valid:.1f} % of the feature values are valid")
-    assert "hara info" in lines[0] and "skeleton.rigid_bodies" in lines[0]
+    # The hands were tracked for a while: no advice to name stand-ins, but what is missing throughout.
+    assert "hara info" in lines[0] and "skeleton.rigid_bodies" not in lines[0]
+    assert lines[0].endswith("the data has no gaze (their columns stay missing).")
+
+
+def test_the_features_warning_names_the_stand_in_fix_only_when_no_hand_is_ever_tracked():
+    from hara.data.checks import STAND_IN_FIX, missing_tracking
+    from hara.features.schema import svm_schema
+
+    columns = svm_schema(gaze=True).columns
+    valid = np.zeros((3, len(columns)), dtype=bool)
+    objects_only = [i for i, name in enumerate(columns) if name.endswith(".angle")]
+    valid[:, objects_only] = True
+    assert missing_tracking(columns, valid) == (f"check the tracking with hara info; no hand is tracked: if the hands "
+                                                f"are rigid bodies, {STAND_IN_FIX}; the data has no gaze and no head "
+                                                "(their columns stay missing)")
+    valid[1] = True
+    assert missing_tracking(columns, valid) == "check the tracking with hara info"
 
 
 def test_features_do_not_warn_when_most_values_are_valid(tmp_path, capsys):

@@ -57,7 +57,7 @@ def features(
         cached += from_cache
     values = sum(r.features.valid.size for r in results)
     valid = sum(int(r.features.valid.sum()) for r in results) / values if values else 0.0
-    from hara.data.checks import STAND_IN_FIX
+    from hara.data.checks import STAND_IN_FIX, missing_tracking
 
     if valid == 0.0:
         raise HaraInputError(f"every feature value of {', '.join(str(s) for s in sessions)} is missing (the vector "
@@ -68,7 +68,10 @@ def features(
     click.echo(f"wrote features of {len(results)} sessions ({samples} samples at {rate_hz:g} Hz, "
                f"{cached} from the cache) to {out}")
     if valid < MOSTLY_VALID:
+        import numpy as np
+
         from hara.cli.common import warn
 
+        hint = missing_tracking(results[0].features.schema.columns, np.concatenate([r.features.valid for r in results]))
         warn(f"only {100 * valid:.1f} % of the feature values are valid (the rest are missing and become 0 for "
-             f"the models); check the tracking with hara info, and if the hands are rigid bodies, {STAND_IN_FIX}.")
+             f"the models); {hint}.")

@@ -29,6 +29,28 @@ STAND_IN_FIX = ("name the hand bodies as joint stand-ins in the scene (skeleton.
                 "RHand: ID}; see docs/own-data.md, 'What the models need')")
 
 
+def missing_tracking(columns: tuple[str, ...], valid: np.ndarray) -> str:
+    """What to check when most features are missing, from which 684-vector columns are never valid.
+
+    ``valid`` (S, D) over ``columns``. Always the tracking (``hara info``); the fix for hands
+    that nothing tracks (:data:`STAND_IN_FIX`) only when no hand column is ever valid (a scene
+    that already names its hand bodies needs no such advice); and what is missing throughout
+    by name (gaze, the head).
+    """
+    present = np.asarray(valid, dtype=bool).any(axis=0) if len(valid) else np.zeros(len(columns), dtype=bool)
+
+    def seen(part: str) -> bool:
+        return bool(any(here for name, here in zip(columns, present, strict=True) if f".{part}" in name))
+
+    hints = ["check the tracking with hara info"]
+    if not (seen("lhand_dist") or seen("rhand_dist")):
+        hints.append(f"no hand is tracked: if the hands are rigid bodies, {STAND_IN_FIX}")
+    lacking = [what for part, what in (("gaze_dist", "gaze"), ("head_dist", "head")) if not seen(part)]
+    if lacking:
+        hints.append(f"the data has no {' and no '.join(lacking)} (their columns stay missing)")
+    return "; ".join(hints)
+
+
 def split_summary(split: DatasetSplit) -> dict[str, Any]:
     """Plain JSON: per side (``train``, ``test``) the session names, sample count and samples per label."""
     return {side: data.describe() for side, data in (("train", split.train), ("test", split.validation))}
@@ -159,4 +181,4 @@ def input_warnings(data: Dataset, *, kind: str, model: str, role: str = "trainin
 
 
 __all__ = ["MOSTLY_MISSING", "STAND_IN_FIX", "check_model_inputs", "describe_split", "gaze_missing",
-           "input_warnings", "split_line", "split_summary", "split_warnings", "valid_fraction"]
+           "input_warnings", "missing_tracking", "split_line", "split_summary", "split_warnings", "valid_fraction"]
