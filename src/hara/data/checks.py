@@ -37,10 +37,11 @@ def missing_tracking(columns: tuple[str, ...], valid: np.ndarray) -> str:
     that already names its hand bodies needs no such advice); and what is missing throughout
     by name (gaze, the head).
     """
-    present = np.asarray(valid, dtype=bool).any(axis=0) if len(valid) else np.zeros(len(columns), dtype=bool)
+    mask = np.asarray(valid, dtype=bool).reshape(-1, len(columns))
+    present: list[bool] = mask.any(axis=0).tolist()
 
     def seen(part: str) -> bool:
-        return bool(any(here for name, here in zip(columns, present, strict=True) if f".{part}" in name))
+        return any(here for name, here in zip(columns, present, strict=True) if f".{part}" in name)
 
     hints = ["check the tracking with hara info"]
     if not (seen("lhand_dist") or seen("rhand_dist")):
