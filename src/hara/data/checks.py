@@ -38,7 +38,7 @@ def missing_tracking(columns: tuple[str, ...], valid: np.ndarray) -> str:
     by name (gaze, the head).
     """
     mask = np.asarray(valid, dtype=bool).reshape(-1, len(columns))
-    present: list[bool] = mask.any(axis=0).tolist()
+    present = [bool(here) for here in mask.any(axis=0)]
 
     def seen(part: str) -> bool:
         return any(here for name, here in zip(columns, present, strict=True) if f".{part}" in name)
