@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hara.data.datasets import FILES_SPLIT, Dataset, DatasetSplit
 from hara.data.inputs import SVM432, ModelInputs
@@ -38,7 +39,8 @@ def missing_tracking(columns: tuple[str, ...], valid: np.ndarray) -> str:
     by name (gaze, the head).
     """
     mask = np.asarray(valid, dtype=bool).reshape(-1, len(columns))
-    present = [bool(here) for here in mask.any(axis=0)]
+    counts: NDArray[np.int64] = mask.sum(axis=0, dtype=np.int64)
+    present = [bool(count > 0) for count in counts.tolist()]
 
     def seen(part: str) -> bool:
         return any(here for name, here in zip(columns, present, strict=True) if f".{part}" in name)
