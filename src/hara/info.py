@@ -57,6 +57,8 @@ class RecordingInfo:
     gap_longest_s: float = 0.0
     quality: dict[str, BodyQuality] = field(default_factory=dict)
     speed_threshold_m_s: float = 0.0
+    #: The joints a rigid body stands in for (the scene's ``skeleton.rigid_bodies``): joint -> rigid-body id.
+    stand_ins: dict[str, int] = field(default_factory=dict)
 
     def _body(self, name: str, tracked: float, covered: float) -> dict[str, Any]:
         entry: dict[str, Any] = {"tracked_fraction": tracked}
@@ -76,6 +78,7 @@ class RecordingInfo:
             "source": self.source,
             "objects": {name: self._body(name, value, covered) for name, value in self.objects.items()},
             "joints": {name: self._body(name, value, covered) for name, value in self.joints.items()},
+            "stand_ins": dict(self.stand_ins),
             "gaze_samples": self.gaze_samples,
             "gaze_valid_fraction": self.gaze_valid_fraction,
             "labels": {
@@ -152,6 +155,7 @@ def recording_info(recording: Recording) -> RecordingInfo:
         gap_longest_s=float(gaps.max()) if gaps.size else 0.0,
         quality={body.name: body for body in quality.bodies},
         speed_threshold_m_s=quality.speed_threshold_m_s,
+        stand_ins={str(joint): int(body) for joint, body in recording.scene.skeleton.rigid_bodies.items()},
     )
 
 
@@ -201,6 +205,9 @@ def format_info(info: RecordingInfo, *, title: str) -> str:
         f"  frames          {info.frames} at {info.frame_rate_hz:.1f} Hz",
         f"  gaze            {info.gaze_samples} samples, {100 * info.gaze_valid_fraction:.1f} % of frames valid",
     ]
+    if info.stand_ins:
+        lines.append("  stand-ins       " + ", ".join(f"{joint} is rigid body {body}"
+                                                      for joint, body in info.stand_ins.items()))
     if info.gap_count:
         lines.append(f"  gaps            {info.gap_count} without frames, {info.gap_total_s:.1f} s in all "
                      f"(longest {info.gap_longest_s:.1f} s), counted as untracked")

@@ -76,3 +76,17 @@ def test_plausible_share_also_counts_gaps_as_untracked():
     assert info.plausible_fraction("cup") == pytest.approx(covered * (1 - 59 / 1080))
     assert info.to_json()["objects"]["cup"]["tracked_plausible_fraction"] == pytest.approx(
         covered * (1 - 59 / 1080))
+
+
+def test_info_says_which_joints_are_rigid_body_stand_ins(tmp_path, capsys):
+    rec = smooth_recording()
+    skeleton = dataclasses.replace(rec.scene.skeleton, rigid_bodies={rec.scene.skeleton.joints[0]: 21})
+    path = tmp_path / "stand_ins.h5"
+    write_recording(path, dataclasses.replace(rec, scene=dataclasses.replace(rec.scene, skeleton=skeleton)))
+    joint = rec.scene.skeleton.joints[0]
+    status, out, err = run_cli(capsys, "info", path)
+    assert status == 0, err
+    assert f"  stand-ins       {joint} is rigid body 21" in out.splitlines()
+    status, out, err = run_cli(capsys, "info", path, "--json")
+    assert json.loads(out)["stand_ins"] == {joint: 21}
+    assert "stand-ins" not in format_info(recording_info(rec), title="t")  # a scene without them says nothing
