@@ -74,7 +74,9 @@ class RecordingInfo:
             "duration_s": self.duration_s,
             "frames": self.frames,
             "frame_rate_hz": self.frame_rate_hz,
-            "gaps": {"count": self.gap_count, "total_s": self.gap_total_s, "longest_s": self.gap_longest_s},
+            # Stretches without any frame (a stream that stopped); not the untracked stretches of one body that
+            # an import's report calls gaps (those are in each body's tracked fractions).
+            "frame_gaps": {"count": self.gap_count, "total_s": self.gap_total_s, "longest_s": self.gap_longest_s},
             "source": self.source,
             "objects": {name: self._body(name, value, covered) for name, value in self.objects.items()},
             "joints": {name: self._body(name, value, covered) for name, value in self.joints.items()},
@@ -209,7 +211,7 @@ def format_info(info: RecordingInfo, *, title: str) -> str:
         lines.append("  stand-ins       " + ", ".join(f"{joint} is rigid body {body}"
                                                       for joint, body in info.stand_ins.items()))
     if info.gap_count:
-        lines.append(f"  gaps            {info.gap_count} without frames, {info.gap_total_s:.1f} s in all "
+        lines.append(f"  frame gaps      {info.gap_count} without frames, {info.gap_total_s:.1f} s in all "
                      f"(longest {info.gap_longest_s:.1f} s), counted as untracked")
     lines += ["", *_tracking_table(info)]
     if info.labels:

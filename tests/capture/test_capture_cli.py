@@ -121,7 +121,7 @@ def test_a_stand_in_restarted_mid_recording_is_survived_and_the_gap_shows(sessio
     assert recorded.times_s[-1] > recorded.times_s[np.argmax(gaps)] + 1.0  # and recording went on after it
     info = json.loads(subprocess.run([sys.executable, "-m", "hara", "info", str(out), "--json"], capture_output=True,
                                      timeout=60, check=True).stdout)
-    assert info["gaps"]["count"] >= 1 and info["gaps"]["longest_s"] > 2.0
+    assert info["frame_gaps"]["count"] >= 1 and info["frame_gaps"]["longest_s"] > 2.0 and "gaps" not in info
     assert max(v["tracked_fraction"] for v in info["objects"].values()) < 0.9  # the gap counts as untracked
 
 

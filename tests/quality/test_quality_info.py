@@ -90,3 +90,15 @@ def test_info_says_which_joints_are_rigid_body_stand_ins(tmp_path, capsys):
     status, out, err = run_cli(capsys, "info", path, "--json")
     assert json.loads(out)["stand_ins"] == {joint: 21}
     assert "stand-ins" not in format_info(recording_info(rec), title="t")  # a scene without them says nothing
+
+
+def test_info_names_stretches_without_frames_frame_gaps():
+    rec = smooth_recording()
+    keep = np.r_[0:300, 500:len(rec)]  # 200 frames gone: one stretch without frames
+    gappy = dataclasses.replace(rec, times_s=rec.times_s[keep], object_poses=rec.object_poses[keep],
+                                joint_poses=rec.joint_poses[keep])
+    report = recording_info(gappy).to_json()
+    assert "gaps" not in report
+    assert report["frame_gaps"]["count"] == 1
+    assert report["frame_gaps"]["longest_s"] == pytest.approx(200 / RATE_HZ, abs=0.02)
+    assert "  frame gaps      1 without frames" in format_info(recording_info(gappy), title="t")
