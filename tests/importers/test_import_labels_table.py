@@ -23,9 +23,19 @@ def test_seconds_with_the_files_own_vocabulary(tmp_path, session):
     result = import_labels(tmp_path / "l.csv", session)
     segments = result.recording.labels
     assert segments.vocabulary.names == ("stir", "idle") and segments.vocabulary.background == "idle"
-    np.testing.assert_allclose(segments.boundaries_s, [0, 0.5, 1.5, 2.0, 2.5, 4.0, 5.0])
-    assert segments.labels == ("idle", "stir", "idle", "idle", "stir", "idle")
+    # The gap 2.0-2.5 s filled with the background runs on from the idle row before it: one segment.
+    np.testing.assert_allclose(segments.boundaries_s, [0, 0.5, 1.5, 2.5, 4.0, 5.0])
+    assert segments.labels == ("idle", "stir", "idle", "stir", "idle")
     assert "idle" in result.report.assumption("vocabulary").value
+    assert result.report.notes[0] == "3 rows; 3 gaps filled with the background label 'idle'"
+
+
+def test_a_filled_gap_and_the_background_row_after_it_are_one_segment(tmp_path, session):
+    (tmp_path / "l.csv").write_text("start,end,activity\n0.0,1.0,stir\n1.5,2.0,idle\n2.0,3.0,idle\n3.0,5.0,stir\n")
+    segments = import_labels(tmp_path / "l.csv", session).recording.labels
+    # 1.0-1.5 filled, then the idle row 1.5-2.0: one segment; the two idle rows of the file stay two.
+    np.testing.assert_allclose(segments.boundaries_s, [0, 1.0, 2.0, 3.0, 5.0])
+    assert segments.labels == ("stir", "idle", "idle", "stir")
 
 
 def test_a_vocabulary_without_background_gets_null(tmp_path, session):

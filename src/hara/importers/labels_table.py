@@ -102,6 +102,8 @@ def import_labels(
     assumptions.append(vocab_assumption)
     bounds: list[float] = []
     ids: list[int] = []
+    filled: list[bool] = []  # per segment: a gap the import filled (merged with a background row it touches)
+    gaps = 0
     cursor = session_start
     for i, (start, end, label) in enumerate(zip(starts, ends, labels, strict=True)):
         where = f"{source}, {table.row_word} {lines[i]}"
@@ -120,29 +122,41 @@ def import_labels(
                 f"{cursor:.6g} s), or the rows are not in time order."
             )
         if start > cursor + TOLERANCE_S:
-            bounds.append(cursor)
-            ids.append(vocab.background_id)
+            _add_background(bounds, ids, filled, cursor, vocab.background_id)
+            gaps += 1
             cursor = start
         end = min(end, session_end)
         if end <= cursor:
             raise HaraInputError(f"{where}: the segment is empty after the one before it.")
-        bounds.append(cursor)
-        ids.append(vocab.id(label))
+        if label == vocab.background and ids and ids[-1] == vocab.background_id and filled[-1]:
+            filled[-1] = False  # a background row right after a filled gap: one segment
+        else:
+            bounds.append(cursor)
+            ids.append(vocab.id(label))
+            filled.append(False)
         cursor = end
     if not ids:
         raise HaraInputError(f"{source}: no segments in the file.")
     if session_end > cursor + TOLERANCE_S:
-        bounds.append(cursor)
-        ids.append(vocab.background_id)
+        _add_background(bounds, ids, filled, cursor, vocab.background_id)
+        gaps += 1
         cursor = session_end
     bounds.append(cursor)
     segments = Segments(np.array(bounds), np.array(ids), vocab)
-    gaps = len(segments) - len(labels)
     notes = [f"{len(labels)} rows; {gaps} gaps filled with the background label {vocab.background!r}"]
     report = ImportReport("labels", source, len(segments), 0.0, tuple(assumptions), notes=tuple(notes))
     metadata = dict(recording.metadata)
     metadata["import.labels"] = report.summary()
     return ImportResult(dataclasses.replace(recording, labels=segments, metadata=metadata), report)
+
+
+def _add_background(bounds: list[float], ids: list[int], filled: list[bool], start: float, background: int) -> None:
+    """A filled gap from ``start``: one more background segment, or the background row before it extended."""
+    if ids and ids[-1] == background:
+        return  # the background segment before it runs on
+    bounds.append(start)
+    ids.append(background)
+    filled.append(True)
 
 
 def _frames_to_seconds(table: Table, starts: np.ndarray, ends: np.ndarray, times: np.ndarray,
