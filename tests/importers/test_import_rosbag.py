@@ -151,7 +151,7 @@ def test_the_gap_note_suggests_a_setting_only_for_short_gaps():
     assert "real losses of tracking" in gap_note([("a", lost)], 0.025, option="max_gap_s:")
 
 
-def _bridge_bag(tmp_path):
+def _bridge_bag(tmp_path, *, cup_twice: bool = False):
     """A NatNet-bridge-style bag: each message an array of rigid bodies with names, ids and a tracking flag."""
     store = get_typestore(Stores.ROS2_HUMBLE)
     store.register(get_types_from_msg("string name\nint32 id\nbool tracking_valid\ngeometry_msgs/Pose pose\n",
@@ -172,6 +172,10 @@ def _bridge_bag(tmp_path):
                       for k, name in enumerate(("Cup", "HandRight", "Bowl"))]
             if i % 7 == 3:
                 bodies = bodies[::-1]  # the bridge does not keep the order: names, not places, say which is which
+            if cup_twice and i % 5 == 0:  # a second "Cup" (another body of the same name) after the first
+                bodies.append(Body(name="Cup", id=9, tracking_valid=True,
+                                   pose=Pose(position=Point(x=99.0, y=0.5, z=1.0),
+                                             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))))
             header = Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id="world")
             writer.write(connection, t_ns, store.serialize_cdr(Array(header=header, bodies=bodies),
                                                               Array.__msgtype__))
@@ -219,3 +223,13 @@ def test_array_topic_problems_name_the_line(tmp_path, recording):
         (tmp_path / "map.yaml").write_text(text)
         with pytest.raises(HaraInputError, match=message):
             import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+
+
+def test_a_message_carrying_a_body_twice_keeps_the_first_and_the_report_counts_it(tmp_path, recording):
+    bag = _bridge_bag(tmp_path, cup_twice=True)
+    (tmp_path / "map.yaml").write_text("topics:\n  /natnet/rigid_bodies:\n    array: bodies\n    bodies: {Cup: cup}\n")
+    result = import_rosbag(bag, load_bag_map(tmp_path / "map.yaml"), scene=recording.scene)
+    cup = result.recording.object_poses[:, recording.scene.index("cup")]
+    np.testing.assert_allclose(cup[:, 0], 0.01 * np.arange(40), atol=1e-6)  # never the second one (x = 99)
+    assert ("8 messages on /natnet/rigid_bodies carried 'Cup' more than once; the first element of each was kept"
+            in result.report.notes)

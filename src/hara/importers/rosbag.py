@@ -336,7 +336,10 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
             where = f"{bag_map.source}, line {spec.line}"
             msgtype = by_topic[spec.topic].msgtype
             if spec.array is not None:
-                untracked += _read_array_topic(reader, spec, bag_map, tracks, where, msgtype)
+                flagged, twice = _read_array_topic(reader, spec, bag_map, tracks, where, msgtype)
+                untracked += flagged
+                notes += [f"{count} messages on {spec.topic} carried {name!r} more than once; the first element "
+                          "of each was kept" for name, count in twice.items()]
                 continue
             if spec.frames and msgtype not in TF_TYPES:
                 raise HaraInputError(f"{where}: 'frames' needs a tf topic, but {spec.topic!r} carries {msgtype}.")
@@ -402,10 +405,12 @@ def read_bag_tracks(path: str | Path, bag_map: BagMap) -> tuple[list[_Track], li
 
 
 def _read_array_topic(reader: Any, spec: TopicSpec, bag_map: BagMap, tracks: dict[tuple[str, str], _Track],
-                      where: str, msgtype: str) -> int:
-    """Add the samples of an array topic's bodies to ``tracks``; the number of elements flagged untracked."""
+                      where: str, msgtype: str) -> tuple[int, Counter[str]]:
+    """Add the samples of an array topic's bodies to ``tracks``; the number of elements flagged untracked,
+    and per mapped name the number of messages that carried it more than once (the first element is kept)."""
     assert spec.array is not None
     untracked = 0
+    twice: Counter[str] = Counter()
     position: str | tuple[str, ...] | None = spec.position
     orientation: str | tuple[str, ...] | None = spec.orientation
     connections = [c for c in reader.connections if c.topic == spec.topic]
@@ -417,11 +422,17 @@ def _read_array_topic(reader: Any, spec: TopicSpec, bag_map: BagMap, tracks: dic
         if bag_map.time == "header" and stamp is not None:
             stamp_ns = _nanoseconds(_get(message, stamp, where, msgtype)) or log_ns
         named: dict[str, Any] = {}
+        repeated: set[str] = set()
         for element in elements:
             if not hasattr(element, spec.match):
                 raise HaraInputError(f"{where}: the elements of {spec.array!r} in {msgtype} have no field "
                                      f"{spec.match!r} to match on (match:).")
-            named.setdefault(str(getattr(element, spec.match)), element)
+            name = str(getattr(element, spec.match))
+            if name in named:
+                repeated.add(name)
+                continue
+            named[name] = element
+        twice.update(name for name in repeated if name in spec.frames)
         for selector, target in spec.frames.items():
             index = int(selector[1:]) if selector.startswith("#") else None
             element = (elements[index] if index < len(elements) else None) if index is not None else named.get(selector)
@@ -445,7 +456,7 @@ def _read_array_topic(reader: Any, spec: TopicSpec, bag_map: BagMap, tracks: dic
             raise HaraInputError(f"{bag_map.source}, line {spec.frame_lines.get(selector, spec.line)}: no element "
                                  f"{selector!r} ({'index' if selector.startswith('#') else spec.match}) in "
                                  f"{spec.array!r} on {spec.topic!r}, or it was never tracked.")
-    return untracked
+    return untracked, twice
 
 
 def import_rosbag(
