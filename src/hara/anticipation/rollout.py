@@ -25,7 +25,7 @@ from hara.anticipation.trajectories import MOVES, Trajectories
 from hara.features.compiled import SvmKernelInputs
 from hara.features.frames import LAGS_S, frame_indices_at, scene_constants
 from hara.features.sequences import SEQUENCE_STEP_S, SEQUENCE_STEPS
-from hara.recording import GazeStream, Recording, align_gaze
+from hara.recording import AlignedGaze, GazeStream, Recording, align_gaze
 
 FloatArray = NDArray[np.float64]
 
@@ -98,8 +98,7 @@ def rollout_recording(recording: Recording, state: SceneState, trajectories: Tra
     past, future = offsets[offsets <= 0], offsets[offsets > 0]
     columns = _time_columns(trajectories.times_s, future)
     count, n_past = len(trajectories), past.size
-    frames = frame_indices_at(recording.times_s, state.time_s + past)
-    frames = np.where(frames < 0, frame_indices_at(recording.times_s, [state.time_s])[0], frames)
+    frames = _past_frames(recording, state, past)
     objects = np.empty((count, offsets.size) + state.objects.shape)
     joints = np.empty((count, offsets.size) + state.joints.shape)
     objects[:, :n_past] = recording.object_poses[frames][None]
@@ -135,13 +134,7 @@ def _time_columns(times_s: FloatArray, wanted: FloatArray) -> NDArray[np.int64]:
 def _held_gaze(recording: Recording, past_times_s: npt.ArrayLike, count: int, n_future: int,
                times_s: FloatArray) -> GazeStream:
     """One gaze sample on every rolled-out frame: recorded in the past, held at now's in the future."""
-    past = np.asarray(past_times_s, dtype=np.float64)
-    gaze = recording.gaze
-    # Only the samples around the frames matter; slicing first keeps a step independent of the session's length.
-    first, last = np.searchsorted(gaze.times_s, [past.min() - 1.0, past.max() + 1.0])
-    nearby = GazeStream(gaze.times_s[first:last], gaze.origins[first:last], gaze.far_points[first:last],
-                        gaze.confidence[first:last])
-    aligned = align_gaze(nearby, past)
+    aligned = _aligned_gaze_near(recording, np.asarray(past_times_s, dtype=np.float64))
     origins = np.concatenate([aligned.origins, np.repeat(aligned.origins[-1:], n_future, axis=0)])
     far = np.concatenate([aligned.far_points, np.repeat(aligned.far_points[-1:], n_future, axis=0)])
     valid = np.concatenate([aligned.valid, np.repeat(aligned.valid[-1:], n_future)])
@@ -173,8 +166,7 @@ def rollout_svm_inputs(recording: Recording, state: SceneState, trajectories: Tr
     # Now is always a row: the future frames hold its gaze.
     past_offsets, future_offsets = np.unique(np.concatenate([[0.0], read[read <= 0]])), np.unique(read[read > 0])
     count, n_past, n_future = len(trajectories), past_offsets.size, future_offsets.size
-    frames = frame_indices_at(recording.times_s, state.time_s + past_offsets)
-    frames = np.where(frames < 0, frame_indices_at(recording.times_s, [state.time_s])[0], frames)
+    frames = _past_frames(recording, state, past_offsets)
     skeleton = recording.scene.skeleton
     feature_joints = [skeleton.index(name) for name in (skeleton.head, skeleton.left_hand, skeleton.right_hand)]
     objects = np.empty((n_past + count * n_future,) + state.objects.shape)
@@ -196,9 +188,9 @@ def rollout_svm_inputs(recording: Recording, state: SceneState, trajectories: Tr
                       joints[n_past:].reshape(count, n_future, 3, 3))
     origins = far_points = np.full((objects.shape[0], 3), np.nan)
     if gaze:
-        held = _held_gaze_at(recording, state.time_s + past_offsets)
-        origins = np.concatenate([held[0], np.repeat(held[0][-1:], count * n_future, axis=0)])
-        far_points = np.concatenate([held[1], np.repeat(held[1][-1:], count * n_future, axis=0)])
+        held = _aligned_gaze_near(recording, state.time_s + past_offsets)  # now's gaze is held in the future
+        origins = np.concatenate([held.origins, np.repeat(held.origins[-1:], count * n_future, axis=0)])
+        far_points = np.concatenate([held.far_points, np.repeat(held.far_points[-1:], count * n_future, axis=0)])
     table = np.empty((count, read.size), dtype=np.int64)
     for column, offset in enumerate(read):
         if offset <= 0:
@@ -212,12 +204,18 @@ def rollout_svm_inputs(recording: Recording, state: SceneState, trajectories: Tr
                            frame_table=table)
 
 
-def _held_gaze_at(recording: Recording, past_times_s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """The gaze ray at past frames (origins, far points (P, 3), NaN where invalid), as the rolled-out recording
-    holds it: aligned in the past; the newest (now) is what every future frame holds."""
+def _past_frames(recording: Recording, state: SceneState, offsets_s: FloatArray) -> NDArray[np.int64]:
+    """The recorded frames at or before ``now + offsets`` (offsets <= 0); now's frame where there is none."""
+    frames = frame_indices_at(recording.times_s, state.time_s + offsets_s)
+    out: NDArray[np.int64] = np.where(frames < 0, frame_indices_at(recording.times_s, [state.time_s])[0], frames)
+    return out
+
+
+def _aligned_gaze_near(recording: Recording, times_s: FloatArray) -> AlignedGaze:
+    """The gaze aligned at ``times_s`` (NaN where invalid), from the samples around them only: slicing
+    first keeps a step independent of the session's length."""
     gaze = recording.gaze
-    first, last = np.searchsorted(gaze.times_s, [past_times_s.min() - 1.0, past_times_s.max() + 1.0])
+    first, last = np.searchsorted(gaze.times_s, [times_s.min() - 1.0, times_s.max() + 1.0])
     nearby = GazeStream(gaze.times_s[first:last], gaze.origins[first:last], gaze.far_points[first:last],
                         gaze.confidence[first:last])
-    aligned = align_gaze(nearby, past_times_s)
-    return aligned.origins, aligned.far_points
+    return align_gaze(nearby, times_s)

@@ -51,10 +51,10 @@ from hara.live.messages import (
 from hara.live.stats import StreamCounts
 from hara.live.worker import NewestOnlyWorker
 from hara.models.base import Recognizer
-from hara.recognition import recognize
+from hara.recognition import recognize, smoother_for_model
 from hara.recording import GAZE_MAX_GAP_S, GazeStream, Recording, align_gaze
 from hara.scene import Scene
-from hara.smoothing import HmmSmoother, OnlineSmoother
+from hara.smoothing import OnlineSmoother
 
 FloatArray = NDArray[np.float64]
 
@@ -454,9 +454,8 @@ class LiveLoop:
         now = float(times[-1])
         for model in (self.model, self.fallback):
             if model is not None:
-                stored = getattr(model, "label_transitions_", None)
-                smoother = None if stored is None else HmmSmoother.from_counts(stored[0], stored[1]).online(
-                    score_kind=model.score_kind)
+                smoother = None if getattr(model, "label_transitions_", None) is None else \
+                    smoother_for_model(model).online(score_kind=model.score_kind)
                 recognize(model, window, [now], smoother=smoother)
         if self.anticipator is not None:
             self.anticipator.anticipate(window, now, seed=0)
