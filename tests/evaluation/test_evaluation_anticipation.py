@@ -189,3 +189,12 @@ def test_a_row_that_ranks_nothing_right_where_others_do_is_said():
     assert line == ("note: 'a x b prior' ranks the true label among its 2 best at none of the 4 steps, where 'a' "
                     "does at 75 %: its parts do not fit together (check the labels each part was trained on)")
     assert silent_failures([good]) == [] and silent_failures([garbage]) == []
+
+
+def test_persistence_needs_the_label_now():
+    from hara.evaluation.anticipation import evaluate_persistence
+
+    samples = AnticipationSamples(np.zeros(2, dtype=np.int64), np.arange(2.0), np.array([0, 1]), np.arange(2))
+    data = _dataset([np.round(np.arange(0, 30) / 10, 6)], [np.repeat([0, 1, 2], 10)])
+    with pytest.raises(HaraInputError, match="Persistence needs each sample's label now"):
+        evaluate_persistence(data, samples=samples)
