@@ -86,6 +86,7 @@ def live_trial(model: Recognizer, recording: Recording, *, speed: float = 5.0, d
         publisher.wait_for_subscriber(2.0)
         loop = LiveLoop(model, recording.scene, smoother=smoother, publish=publisher,
                         expects_gaze=len(recording.gaze) > 0, start_time_unix=recording.start_time_unix)
+        loop.warm_up()  # as hara live does: a first run's compilation is no part of the replay
         started = time.monotonic()
         try:
             replay(loop, recording, speed=speed, duration_s=duration_s)
